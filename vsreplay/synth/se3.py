@@ -1,0 +1,154 @@
+"""Rigid transforms as 4x4 matrices: SE(3) exp/log and geodesic interpolation.
+
+A pose is named by direction, ``A2B``: it maps coordinates expressed in frame
+A into frame B (``p_B = A2B @ p_A``). Twists are ``xi = (v, w)``: the
+translational part first (m), then the rotational part (rad), like the
+velocity screw ``(v_x, v_y, v_z, w_x, w_y, w_z)``.
+"""
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from vsreplay.synth import _check
+
+
+def skew(w):
+    """Cross-product matrix ``[w]x`` of a 3-vector, shape (3, 3)."""
+    w = _check.matrix(w, (3,), "w")
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def make_pose(rotation, translation):
+    """Build a 4x4 pose from a 3x3 rotation matrix and a translation (m)."""
+    T = np.eye(4)
+    T[:3, :3] = _check.matrix(rotation, (3, 3), "rotation")
+    T[:3, 3] = _check.matrix(translation, (3,), "translation")
+    return T
+
+
+def pose_from_thetau(translation, thetau):
+    """4x4 pose from a translation (m) and a rotation vector θu (rad)."""
+    thetau = _check.matrix(thetau, (3,), "thetau")
+    return make_pose(Rotation.from_rotvec(thetau).as_matrix(), translation)
+
+
+def pose_to_thetau(pose):
+    """Split a pose into its translation (3,) m and rotation vector θu (3,) rad."""
+    T = _check.pose(pose, "pose")
+    return T[:3, 3].copy(), Rotation.from_matrix(T[:3, :3]).as_rotvec()
+
+
+def look_at(eye, target, roll=0.0, up=(0.0, 1.0, 0.0)):
+    """``cam2world`` of an OpenCV camera at ``eye`` whose optical axis passes through ``target``.
+
+    Parameters
+    ----------
+    eye, target : array_like, shape (3,), m
+    roll : float
+        Rotation about the optical axis, rad (positive turns the image clockwise
+        as seen by the camera).
+    up : array_like, shape (3,)
+        World direction the camera's ``y`` (image down) leans towards; the
+        default suits the object frame, whose ``y`` is image down.
+    """
+    eye = _check.matrix(eye, (3,), "eye")
+    z = _check.matrix(target, (3,), "target") - eye
+    z /= np.linalg.norm(z)
+    y_hint = np.asarray(up, dtype=np.float64)
+    if abs(z @ y_hint) > 0.999:
+        y_hint = np.array([1.0, 0.0, 0.0])
+    x = np.cross(y_hint, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R = np.column_stack([x, y, z]) @ Rotation.from_rotvec([0.0, 0.0, roll]).as_matrix()
+    return make_pose(R, eye)
+
+
+def invert(pose):
+    """Inverse of a rigid transform ``A2B -> B2A`` (exact, no matrix inversion)."""
+    T = _check.matrix(pose, (4, 4), "pose")
+    R, t = T[:3, :3], T[:3, 3]
+    return make_pose(R.T, -R.T @ t)
+
+
+def _v_matrix(w):
+    """The left Jacobian of SO(3) at ``w`` (maps v to the translation of exp)."""
+    theta = np.linalg.norm(w)
+    W = skew(w)
+    if theta < 1e-6:
+        return np.eye(3) + 0.5 * W + W @ W / 6.0
+    a = (1.0 - np.cos(theta)) / theta**2
+    b = (theta - np.sin(theta)) / theta**3
+    return np.eye(3) + a * W + b * W @ W
+
+
+def exp(xi):
+    """SE(3) exponential of a twist.
+
+    Parameters
+    ----------
+    xi : array_like, shape (6,), float
+        ``(v, w)``: translational part (m), rotational part (rad).
+
+    Returns
+    -------
+    pose : ndarray, shape (4, 4), float64
+    """
+    xi = _check.matrix(xi, (6,), "xi")
+    v, w = xi[:3], xi[3:]
+    return make_pose(Rotation.from_rotvec(w).as_matrix(), _v_matrix(w) @ v)
+
+
+def log(pose):
+    """SE(3) logarithm, the inverse of :func:`exp`; returns ``(v, w)`` shape (6,).
+
+    The rotation angle is in ``[0, pi]``.
+    """
+    T = _check.pose(pose, "pose")
+    w = Rotation.from_matrix(T[:3, :3]).as_rotvec()
+    v = np.linalg.solve(_v_matrix(w), T[:3, 3])
+    return np.concatenate([v, w])
+
+
+def interpolate(start, end, s, mode="se3"):
+    """Geodesic interpolation between two poses.
+
+    Parameters
+    ----------
+    start, end : array_like, shape (4, 4)
+        Poses of the same direction (e.g. two ``cam2world``).
+    s : float or array_like, shape (K,)
+        Fractions in [0, 1] (0 gives ``start``, 1 gives ``end``).
+    mode : {"se3", "decoupled"}
+        ``"se3"``: the SE(3) geodesic ``start @ exp(s log(start^-1 end))`` (a
+        screw motion, constant body twist). ``"decoupled"``: rotation along the
+        SO(3) geodesic and the origin on the straight line between the two.
+
+    Returns
+    -------
+    poses : ndarray, shape (4, 4) for a scalar ``s``, else (K, 4, 4)
+    """
+    A, B = _check.pose(start, "start"), _check.pose(end, "end")
+    s_arr = np.atleast_1d(np.asarray(s, dtype=np.float64))
+    if s_arr.ndim != 1:
+        raise ValueError(f"s: expected a scalar or shape (K,), got {s_arr.shape}")
+    if mode == "se3":
+        xi = log(invert(A) @ B)
+        out = np.stack([A @ exp(si * xi) for si in s_arr])
+    elif mode == "decoupled":
+        w = Rotation.from_matrix(A[:3, :3].T @ B[:3, :3]).as_rotvec()
+        out = np.stack([
+            make_pose(A[:3, :3] @ Rotation.from_rotvec(si * w).as_matrix(),
+                      (1.0 - si) * A[:3, 3] + si * B[:3, 3])
+            for si in s_arr
+        ])
+    else:
+        raise ValueError(f"mode: expected 'se3' or 'decoupled', got {mode!r}")
+    return out[0] if np.ndim(s) == 0 else out
+
+
+def angle_between(pose_a, pose_b):
+    """Rotation angle (rad) and translation distance (m) between two poses."""
+    A, B = _check.pose(pose_a, "pose_a"), _check.pose(pose_b, "pose_b")
+    angle = Rotation.from_matrix(A[:3, :3].T @ B[:3, :3]).magnitude()
+    return float(angle), float(np.linalg.norm(A[:3, 3] - B[:3, 3]))
