@@ -21,7 +21,7 @@ def _dot_scene(radius=0.01, z=0.5):
     objs = []
     for i, p in enumerate(DOTS):
         T = np.eye(4)
-        T[:3, 3] = [*p, 0.0, 0.0, z]
+        T[:3, 3] = p + np.array([0.0, 0.0, z])
         objs.append(SceneObject(f"d{i}", "dot", V, F, None, Surface(color=(1.0, 1.0, 1.0)), T))
     return Scene(tuple(objs), (), ambient=(1.0, 1.0, 1.0))
 
@@ -79,7 +79,7 @@ def test_projected_points_land_on_rendered_centroids(cam2world):
         out = r.render(cam2world, flat=True)
     c = _centroids(out.color[..., 0])
     w2c = se3.invert(cam2world)
-    proj = CAM.project(([*DOTS, 0, 0, 0.5]) @ w2c[:3, :3].T + w2c[:3, 3])
+    proj = CAM.project((DOTS + np.array([0, 0, 0.5])) @ w2c[:3, :3].T + w2c[:3, 3])
     err = np.min(np.linalg.norm(proj[:, None] - c[None], axis=2), axis=1)
     assert len(c) == len(DOTS)
     # measured 0.003-0.015 px; half a pixel if the principal point were misplaced
@@ -103,7 +103,7 @@ def test_depth_is_z_along_the_optical_axis():
     xy = CAM.pixel_to_normalized(np.column_stack([u.ravel(), v.ravel()]))
     rays = np.column_stack([xy, np.ones(len(xy))])
     z_true = d / (rays @ n)  # X = z * ray on the plane n.X = d
-    z_next = d / (np.column_stack([[*xy, 1 / CAM.fx, 0], np.ones(len(xy))]) @ n)
+    z_next = d / (np.column_stack([xy + np.array([1 / CAM.fx, 0]), np.ones(len(xy))]) @ n)
     per_px = np.abs(z_next - z_true)  # m per pixel along u (the plane tilts mostly along u)
     err = np.abs(depth[v.ravel(), u.ravel()] - z_true)
     assert np.all(err <= 1.0 * per_px + 1e-5), (err.max(), per_px.max())

@@ -49,13 +49,25 @@ def frame_name(index):
     return f"{index:06d}.png"
 
 
-def encode_png(image, compression=1):
-    """PNG bytes of an RGB (H, W, 3) or gray (H, W) uint8 image."""
+_PNG_STRATEGIES = {"default": cv2.IMWRITE_PNG_STRATEGY_DEFAULT,
+                   "huffman": cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
+                   "rle": cv2.IMWRITE_PNG_STRATEGY_RLE}
+
+
+def encode_png(image, compression=1, strategy="huffman"):
+    """PNG bytes of an RGB (H, W, 3) or gray (H, W) uint8 image.
+
+    ``strategy`` is zlib's: ``"huffman"`` (no string matching) is both faster
+    and smaller than the default on rendered frames with sensor noise
+    (measured at 640x480: 15-18 ms and 370-510 KB against 18-27 ms and
+    440-580 KB at level 1).
+    """
     if image.dtype != np.uint8 or image.ndim not in (2, 3):
         raise ValueError(f"image: expected uint8 (H, W) or (H, W, 3), got {image.dtype} "
                          f"{image.shape}")
     bgr = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(".png", bgr, [cv2.IMWRITE_PNG_COMPRESSION, int(compression)])
+    ok, buf = cv2.imencode(".png", bgr, [cv2.IMWRITE_PNG_COMPRESSION, int(compression),
+                                         cv2.IMWRITE_PNG_STRATEGY, _PNG_STRATEGIES[strategy]])
     if not ok:
         raise RuntimeError("PNG encoding failed")
     return buf.tobytes()
@@ -107,6 +119,8 @@ class DatasetWriter:
         Replace an existing dataset (only once the new one is complete).
     png_compression : int
         zlib level 0-9 of the PNG files.
+    png_strategy : {"huffman", "default", "rle"}
+        zlib strategy of the PNG files (see :func:`encode_png`).
 
     Notes
     -----
@@ -116,7 +130,7 @@ class DatasetWriter:
     """
 
     def __init__(self, out_dir, n_frames, n_samples, *, stereo=False, force=False,
-                 png_compression=1, masks=False):
+                 png_compression=1, png_strategy="huffman", masks=False):
         self.out_dir = Path(out_dir)
         if self.out_dir.exists() and not force:
             raise DatasetError(f"{self.out_dir}: already exists; choose another --out or use "
@@ -128,6 +142,7 @@ class DatasetWriter:
         self.n_frames, self.n_samples = n_frames, n_samples
         self.stereo, self.masks = stereo, masks
         self.compression = png_compression
+        self.strategy = png_strategy
         remove_stale_partials(self.out_dir)
         self.tmp = self.out_dir.parent / f".{self.out_dir.name}.partial-{os.getpid()}"
         if self.tmp.exists():
@@ -155,7 +170,7 @@ class DatasetWriter:
 
     def write_image(self, rel, image):
         """Encode and write one PNG at ``rel`` (relative path)."""
-        self._put(rel, encode_png(image, self.compression))
+        self._put(rel, encode_png(image, self.compression, self.strategy))
 
     def write_frame(self, index, images, truth, mask=None):
         """Write frame ``index``: its images (one, or left and right), truth and mask."""

@@ -159,8 +159,10 @@ def _finish_image(spec, image, rng):
     if spec.camera.color == "gray":
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
     if spec.camera.noise_std > 0:
-        noisy = image + rng.normal(0.0, spec.camera.noise_std, image.shape)
-        image = np.clip(np.round(noisy), 0, 255).astype(np.uint8)
+        noise = rng.standard_normal(image.shape, dtype=np.float32)
+        noise *= np.float32(spec.camera.noise_std)
+        noise += image
+        image = np.clip(np.rint(noise, out=noise), 0, 255, out=noise).astype(np.uint8)
     return image
 
 
@@ -260,6 +262,7 @@ def generate(spec, out_dir, *, base_dir=None, force=False, progress=None):
     first = seq.plan(0)
     with DatasetWriter(out_dir, seq.T, len(seq.geom.contour_obj), stereo=seq.stereo is not None,
                        force=force, png_compression=spec.output.png_compression,
+                       png_strategy=spec.output.png_strategy,
                        masks=spec.output.masks) as writer, \
             Renderer(seq.scene, seq.camera) as renderer:
         ref_img = renderer.render(seq.desired, {}, depth=False).color

@@ -12,6 +12,8 @@ Everything specific to pyrender 0.1.45 on these machines lives here:
   ``3 W`` is not a multiple of 4 and reads past the end of the buffer
   (garbage, different from run to run); :class:`Renderer` sets
   ``GL_UNPACK_ALIGNMENT`` to 1 in its context;
+- a colour-only readback: pyrender always reads back and linearises the
+  depth buffer; :meth:`Renderer.render` with ``depth=False`` skips that;
 - a shader change: pyrender's soft-shadow filter (9 bilinear taps of 4
   lookups) is replaced by one bilinear tap (:func:`fast_shader_dir`),
   which roughly halves the cost of a shadowed light.
@@ -29,7 +31,7 @@ os.environ.setdefault("PYGLET_HEADLESS", "true")
 import numpy as np
 
 if not hasattr(np, "infty"):  # NumPy 2 removed the alias pyrender 0.1.45 still uses
-    np.inf = np.inf
+    setattr(np, "infty", np.inf)  # noqa: B010 (a literal np.infty = ... is "fixed" by ruff)
 
 import pyrender
 import trimesh
@@ -102,6 +104,33 @@ class RenderOutput:
 
     color: np.ndarray
     depth: np.ndarray | None
+
+
+def _install_color_only_readback(gl_renderer):
+    """Let ``gl_renderer`` (a ``pyrender.Renderer``) skip the depth readback on request.
+
+    While ``gl_renderer._vsreplay_skip_depth`` is true, a colour pass returns
+    ``(color, None)``: the same multisample resolve and ``glReadPixels`` of the
+    colour buffer as pyrender's own ``_read_main_framebuffer``, without the
+    depth buffer's blit, readback and linearisation.
+    """
+    from OpenGL import GL
+
+    original = gl_renderer._read_main_framebuffer
+
+    def read(scene, flags):
+        if not getattr(gl_renderer, "_vsreplay_skip_depth", False) or \
+                flags & (pyrender.RenderFlags.DEPTH_ONLY | pyrender.RenderFlags.SEG):
+            return original(scene, flags)
+        w, h = gl_renderer._main_fb_dims
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, gl_renderer._main_fb_ms)
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, gl_renderer._main_fb)
+        GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, gl_renderer._main_fb)
+        buf = GL.glReadPixels(0, 0, w, h, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
+        return np.flip(np.frombuffer(buf, np.uint8).reshape(h, w, 3), axis=0), None
+
+    gl_renderer._read_main_framebuffer = read
 
 
 class _StaticBoundsScene(pyrender.Scene):
@@ -209,6 +238,7 @@ class Renderer:
 
         self._r._platform.make_current()
         glPixelStorei(GL_UNPACK_ALIGNMENT, 1)  # textures upload at the first render
+        _install_color_only_readback(self._r._renderer)
         if fast_shadows:
             self._r._renderer._program_cache = pyrender.shader_program.ShaderProgramCache(
                 shader_dir=fast_shader_dir())
@@ -244,8 +274,9 @@ class Renderer:
         """
         self._place(cam2world, object_poses)
         flags = pyrender.RenderFlags.FLAT if flat else self._flags
+        self._r._renderer._vsreplay_skip_depth = not depth
         color, z = self._r.render(self._scene, flags=flags)
-        return RenderOutput(np.ascontiguousarray(color), z if depth else None)
+        return RenderOutput(np.ascontiguousarray(color), z)
 
     def render_ids(self, cam2world, object_poses=None):
         """Per-pixel index of the visible object, shape (H, W), int32.

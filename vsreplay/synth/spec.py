@@ -306,6 +306,7 @@ class Output(_Model):
 
     masks: bool = False
     png_compression: Annotated[int, Field(ge=0, le=9)] = 1
+    png_strategy: Literal["huffman", "default", "rle"] = "huffman"
 
 
 class ScenarioSpec(_Model):
@@ -354,8 +355,12 @@ def _format_error(err, source):
         "book", "leaf", "polygon", "bspline", "tetrahedron", "square5",
         "geodesic", "keyframes", "random", "tum")) or "(top level)"
     kind = first["type"]
+    last = first["loc"][-1] if first["loc"] else None
     if kind == "extra_forbidden":
         what = "unknown key"
+    elif kind == "missing" and isinstance(last, int):
+        loc = loc.rsplit(".", 1)[0]
+        what = f"too few values: item {last} is missing"
     elif kind == "missing":
         what = "missing required key"
     else:

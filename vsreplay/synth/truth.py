@@ -81,41 +81,36 @@ def frame_truth(frame, time_s, camera, cam2world, desired_cam2world, geom, occlu
     row = {"frame": int(frame), "t_s": float(time_s)}
     row.update(_pose_cols("cam2world", cam2world))
     row.update(_pose_cols("obj2cam", world2cam))
-    G = np.full((3, 3), np.nan)
     uv = np.zeros((0, 2))
     flags = np.zeros(0, np.uint8)
     if geom.planar:
         n, d = homography.plane_in_camera(se3.invert(desired_cam2world))
         G = homography.plane_homography_px(camera.K, camera.K,
                                            world2cam @ desired_cam2world, n, d)
+        row.update({f"H_{i}{j}": float(G[i, j]) for i in range(3) for j in range(3)})
         uv, _ = _project_checked(camera, world2cam, geom.contour_obj, "target contour", frame)
         outside = ~camera.in_image(uv)
         hidden = occluders.occluded(eye, geom.contour_obj)
         flags = (hidden * OCCLUDED | outside * OUTSIDE).astype(np.uint8)
-        row["occluded_fraction"] = float(hidden.mean())
-        row["inview_fraction"] = float((~outside).mean())
-        row["visible_fraction"] = float(np.mean(~hidden & ~outside))
-    else:
-        row["occluded_fraction"] = row["inview_fraction"] = row["visible_fraction"] = np.nan
-    row.update({f"H_{i}{j}": float(G[i, j]) for i in range(3) for j in range(3)})
     if geom.corners_obj is not None:
         cuv, _ = _project_checked(camera, world2cam, geom.corners_obj, "target", frame)
         for i, (u, v) in enumerate(cuv):
             row[f"corner{i}_u"], row[f"corner{i}_v"] = float(u), float(v)
     if geom.points_obj is not None:
         hide = _point_hiders(occluders, dot_meshes, len(geom.points_obj))
-        row.update(_point_cols("", camera, world2cam, eye, geom, hide, frame))
+        cols, inside, pt_hidden = _point_cols("", camera, world2cam, eye, geom, hide, frame)
+        row.update(cols)
         if stereo is not None:
             right2world = cam2world @ stereo.right2left
             row.update(_point_cols("_r", camera, se3.invert(right2world), right2world[:3, 3],
-                                   geom, hide, frame))
-    if geom.planar:
-        row["flag_occluded_half"] = bool(row["occluded_fraction"] > 0.5)
-        row["flag_out_of_view_half"] = bool(row["inview_fraction"] < 0.5)
-    else:
-        vis = [row[f"point{i}_visible"] for i in range(len(geom.points_obj))]
-        row["flag_occluded_half"] = False
-        row["flag_out_of_view_half"] = bool(np.mean(vis) < 0.5)
+                                   geom, hide, frame)[0])
+        if not geom.planar:  # the fractions count the points
+            outside, hidden = ~inside, pt_hidden
+    row["occluded_fraction"] = float(hidden.mean())
+    row["inview_fraction"] = float((~outside).mean())
+    row["visible_fraction"] = float(np.mean(~hidden & ~outside))
+    row["flag_occluded_half"] = bool(row["occluded_fraction"] > 0.5)
+    row["flag_out_of_view_half"] = bool(row["inview_fraction"] < 0.5)
     return FrameTruth(row, uv, flags)
 
 
@@ -140,7 +135,7 @@ def _point_cols(suffix, camera, world2cam, eye, geom, hiders, frame):
         out[f"point{i}_v{suffix}"] = float(uv[i, 1])
         out[f"point{i}_z{suffix}"] = float(z[i])
         out[f"point{i}_visible{suffix}"] = bool(visible[i])
-    return out
+    return out, inside, hidden
 
 
 def truth_units(columns):
@@ -156,7 +151,7 @@ def truth_units(columns):
         elif c.startswith("H_"):
             units[c] = "px (desired -> current, H_22 = 1)"
         elif c.endswith("_fraction"):
-            units[c] = "fraction of contour samples"
+            units[c] = "fraction of contour samples (of points for point targets)"
         elif c.startswith(("flag_",)) or "visible" in c:
             units[c] = "bool"
         elif "_z" in c:

@@ -12,7 +12,6 @@ from vsreplay.synth.dataset import frame_name
 _FRAME_FILE = re.compile(r"^(?:frames|frames/left|frames/right|masks)/(\d{6})\.png$")
 _BASE_COLUMNS = ["frame", "t_s", *[f"cam2world_{i}{j}" for i in range(3) for j in range(4)],
                  *[f"obj2cam_{i}{j}" for i in range(3) for j in range(4)],
-                 *[f"H_{i}{j}" for i in range(3) for j in range(3)],
                  "occluded_fraction", "inview_fraction", "visible_fraction",
                  "flag_occluded_half", "flag_out_of_view_half"]
 
@@ -57,18 +56,18 @@ def _check_truth(ds):
     where = root / "truth.parquet"
     if len(table) != m["frames"]:
         raise DatasetError(f"{where}: {len(table)} rows, expected {m['frames']} (one per frame)")
-    missing = [c for c in _BASE_COLUMNS if c not in table.columns]
+    planar = bool(m["target"].get("planar"))
+    required = _BASE_COLUMNS + ([f"H_{i}{j}" for i in range(3) for j in range(3)] if planar
+                                else [])
+    missing = [c for c in required if c not in table.columns]
     if missing:
         raise DatasetError(f"{where}: missing columns {missing}")
     if not np.array_equal(table["frame"].to_numpy(), np.arange(m["frames"])):
         raise DatasetError(f"{where}: column 'frame': expected 0..{m['frames'] - 1} in order")
-    planar = bool(m["target"].get("planar"))
     for c in table.columns:
         col = table[c].to_numpy()
         if col.dtype == bool:
             continue
-        if not planar and (c.startswith("H_") or c.endswith("_fraction")):
-            continue  # undefined for a non-planar target
         bad = ~np.isfinite(col.astype(np.float64))
         if bad.any():
             raise DatasetError(f"{where}: column '{c}': non-finite value at frame "

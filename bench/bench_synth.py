@@ -1,0 +1,94 @@
+"""Benchmark of dataset generation (a command, not a test).
+
+Prints, for one scenario at its size (default book-clutter-shadows, 640x480):
+
+- the bare pyrender render loop of the same scene and camera poses (frames/s),
+  measured before and after the generation in the same run;
+- ``synth generate`` steady-state throughput (frames/s from the first to the
+  last frame, i.e. planning, ground truth, noise, PNG encoding and writing
+  included) and its ratio to the bare loop (goal >= 0.85);
+- end to end (start-up, textures and the final hashing included);
+- with ``--memory``: peak resident memory of whole ``vsreplay synth generate``
+  runs of 100 and 1000 frames (goal: within 10 %).
+
+Usage: .venv/bin/python bench/bench_synth.py [--scenario NAME] [--frames N] [--memory]
+"""
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vsreplay.synth.generate import _render_frame, _Sequence, generate
+from vsreplay.synth.render import Renderer
+from vsreplay.synth.scenarios import load_scenario
+
+
+def bare_loop(spec, frames):
+    """Frames/s of rendering the scenario's frames with pyrender alone (warm renderer)."""
+    seq = _Sequence(spec)
+    plans = [seq.plan(k) for k in range(frames)]
+    with Renderer(seq.scene, seq.camera) as r:
+        for p in plans[:3]:
+            _render_frame(r, seq, p)
+        t0 = time.perf_counter()
+        for p in plans:
+            _render_frame(r, seq, p)
+        return frames / (time.perf_counter() - t0)
+
+
+def generation(spec, frames, root):
+    """(steady-state frames/s, end-to-end s) of a whole generation."""
+    stamps = []
+    t0 = time.perf_counter()
+    generate(spec, root / "ds", force=True, progress=lambda n: stamps.append(time.perf_counter()))
+    total = time.perf_counter() - t0
+    steady = (frames - 1) / (stamps[-1] - stamps[0])
+    return steady, total
+
+
+def peak_rss_mib(scenario, frames, root):
+    """Peak RSS (MiB) of one ``vsreplay synth generate`` process."""
+    code = ("import resource, subprocess, sys; "
+            "subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL); "
+            "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+    vs = Path(sys.executable).parent / "vsreplay"
+    out = subprocess.run([sys.executable, "-c", code, str(vs), "synth", "generate", scenario,
+                          "--frames", str(frames), "--out", str(root / f"m{frames}"),
+                          "--force", "--quiet"], check=True, capture_output=True, text=True)
+    return int(out.stdout.strip()) / 1024.0
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="book-clutter-shadows")
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--memory", action="store_true", help="also peak memory, 100 vs 1000 frames")
+    args = ap.parse_args()
+    spec, _ = load_scenario(args.scenario, [f"frames={args.frames}"])
+    print(f"scenario {spec.name}, {spec.camera.width}x{spec.camera.height}, "
+          f"{args.frames} frames, shadows {spec.lighting.shadows}")
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        before = bare_loop(spec, args.frames)
+        steady, total = generation(spec, args.frames, root)
+        after = bare_loop(spec, args.frames)
+        bare = float(np.mean([before, after]))
+        print(f"bare pyrender loop     {before:6.2f} / {after:6.2f} frames/s (before / after)")
+        print(f"synth generate         {steady:6.2f} frames/s steady state, "
+              f"{args.frames / total:6.2f} frames/s end to end ({total:.1f} s)")
+        print(f"ratio generate / bare  {steady / bare:6.3f}   (goal >= 0.85)")
+        if args.memory:
+            m100 = peak_rss_mib(spec.name, 100, root)
+            m1000 = peak_rss_mib(spec.name, 1000, root)
+            print(f"peak RSS, 100 frames   {m100:7.1f} MiB")
+            print(f"peak RSS, 1000 frames  {m1000:7.1f} MiB   ratio {m1000 / m100:.3f} "
+                  f"(goal <= 1.10)")
+
+
+if __name__ == "__main__":
+    main()
