@@ -2,8 +2,10 @@
 
 Prints, for one scenario at its size (default book-clutter-shadows, 640x480):
 
-- the bare pyrender render loop of the same scene and camera poses (frames/s),
-  measured before and after the generation in the same run;
+- the bare render loop of the same scene and camera poses (frames/s): the
+  warm renderer alone, colour only, measured before and after the generation
+  in the same run (the baseline of the ratio); and pyrender's stock
+  colour + depth render of the same frames, for reference;
 - ``synth generate`` steady-state throughput (frames/s from the first to the
   last frame, i.e. planning, ground truth, noise, PNG encoding and writing
   included) and its ratio to the bare loop (goal >= 0.85);
@@ -28,16 +30,22 @@ from vsreplay.synth.render import Renderer
 from vsreplay.synth.scenarios import load_scenario
 
 
-def bare_loop(spec, frames):
-    """Frames/s of rendering the scenario's frames with pyrender alone (warm renderer)."""
+def bare_loop(spec, frames, depth=False):
+    """Frames/s of rendering the scenario's frames and nothing else (warm renderer)."""
     seq = _Sequence(spec)
     plans = [seq.plan(k) for k in range(frames)]
     with Renderer(seq.scene, seq.camera) as r:
+        if depth:  # pyrender's own readback: colour and linearised depth
+            def one(p):
+                return r.render(p.cam2world, p.occluder_poses, depth=True)
+        else:
+            def one(p):
+                return _render_frame(r, seq, p)
         for p in plans[:3]:
-            _render_frame(r, seq, p)
+            one(p)
         t0 = time.perf_counter()
         for p in plans:
-            _render_frame(r, seq, p)
+            one(p)
         return frames / (time.perf_counter() - t0)
 
 
@@ -77,8 +85,10 @@ def main():
         before = bare_loop(spec, args.frames)
         steady, total = generation(spec, args.frames, root)
         after = bare_loop(spec, args.frames)
+        stock = bare_loop(spec, args.frames, depth=True)
         bare = float(np.mean([before, after]))
-        print(f"bare pyrender loop     {before:6.2f} / {after:6.2f} frames/s (before / after)")
+        print(f"bare render loop       {before:6.2f} / {after:6.2f} frames/s (before / after)")
+        print(f"pyrender colour+depth  {stock:6.2f} frames/s (stock readback, for reference)")
         print(f"synth generate         {steady:6.2f} frames/s steady state, "
               f"{args.frames / total:6.2f} frames/s end to end ({total:.1f} s)")
         print(f"ratio generate / bare  {steady / bare:6.3f}   (goal >= 0.85)")

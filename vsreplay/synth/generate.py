@@ -12,11 +12,13 @@ import platform
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy.special import ndtri
 
 import vsreplay
 from vsreplay.errors import SpecError
@@ -154,15 +156,33 @@ def _render_frame(renderer, seq, plan):
     return images
 
 
+@lru_cache(maxsize=8)
+def _noise_levels(std):
+    """Gray-level steps of Gaussian noise by inverse CDF: ``rint(std * Phi^-1(u))`` for the
+    65536 16-bit uniform values ``u`` (so the tails are cut at 4.3 sigma), int16."""
+    z = ndtri((np.arange(65536) + 0.5) / 65536.0)
+    return np.rint(std * z).astype(np.int16)
+
+
+def add_noise(image, std, rng):
+    """Add Gaussian sensor noise of ``std`` gray levels to a uint8 image, rounding and clipping.
+
+    Because the image is integer, ``rint(image + n) = image + rint(n)``: the noise
+    is drawn as 16-bit uniform integers mapped through :func:`_noise_levels`,
+    three times faster than drawing normal floats.
+    """
+    u = rng.integers(0, 65536, size=image.shape, dtype=np.uint16)
+    noisy = _noise_levels(float(std))[u]
+    noisy += image
+    return np.clip(noisy, 0, 255).astype(np.uint8)
+
+
 def _finish_image(spec, image, rng):
     """Gray conversion and sensor noise (uint8 in, uint8 out)."""
     if spec.camera.color == "gray":
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
     if spec.camera.noise_std > 0:
-        noise = rng.standard_normal(image.shape, dtype=np.float32)
-        noise *= np.float32(spec.camera.noise_std)
-        noise += image
-        image = np.clip(np.rint(noise, out=noise), 0, 255, out=noise).astype(np.uint8)
+        image = add_noise(image, spec.camera.noise_std, rng)
     return image
 
 
