@@ -59,22 +59,29 @@ def contact_sheet(dataset, n=12, width=1600):
     """
     T = dataset.n_frames
     idx = sorted(set(np.linspace(0, T - 1, min(n, T)).round().astype(int).tolist()))
-    cols = 4
+    stereo = dataset.stereo is not None
+    cols = 2 if stereo else 4
     tile_w = width // cols
-    scale = tile_w / dataset.camera.width
+    scale = tile_w / dataset.camera.width / (2 if stereo else 1)
     uv, flags = dataset.contours()
     table = dataset.truth()
     ref = dataset.reference_image()
     ref_flags = np.zeros(len(dataset.reference_contour()), np.uint8)
     tiles = [_label(draw_truth(ref, dataset.reference_contour(), ref_flags,
                                dataset.manifest["reference"]["truth"], scale), "reference")]
+    if stereo:  # the reference of the left camera beside an empty right half
+        tiles[0] = np.hstack([tiles[0], np.zeros_like(tiles[0])])
     for i in idx:
         frame = next(dataset.frames(i, i + 1))
         row = table.iloc[i].to_dict()
-        text = f"frame {i}"
-        if dataset.manifest["target"]["planar"]:
-            text += f"  occ {row['occluded_fraction']:.0%}  in {row['inview_fraction']:.0%}"
-        tiles.append(_label(draw_truth(frame.image, uv[i], flags[i], row, scale), text))
+        text = f"frame {i}  occ {row['occluded_fraction']:.0%}  in {row['inview_fraction']:.0%}"
+        tile = draw_truth(frame.image, uv[i], flags[i], row, scale)
+        if stereo:
+            right = {k[:-2]: v for k, v in row.items() if k.endswith("_r")}
+            tile = np.hstack([tile, draw_truth(frame.image_right, uv[i][:0], flags[i][:0],
+                                               right, scale)])
+            text += "  (left | right)"
+        tiles.append(_label(tile, text))
     th = tiles[0].shape[0]
     rows = -(-len(tiles) // cols)
     sheet = np.full((rows * th, cols * tile_w, 3), 30, np.uint8)

@@ -166,7 +166,9 @@ def _support(spec, rng):
     w, h = c.support_size_m
     outline = shapes.rectangle_outline(w, h)
     V, F, uv = shapes.planar_mesh(outline)
-    tex = textures.surface_texture(rng, c.support_texture, *_texture_size((w, h), 2048),
+    # about 1.7 px/mm (a 1.2 m table in 2048 px), at most 4096 px on the long side
+    longest = int(min(4096, max(512, round(1700 * max(w, h)))))
+    tex = textures.surface_texture(rng, c.support_texture, *_texture_size((w, h), longest),
                                    contrast=c.support_contrast)
     return SceneObject("support", "support", V, F, uv, Surface(texture=tex),
                        _pose((0.0, 0.0, c.support_depth_m)))

@@ -1,0 +1,79 @@
+"""The tracker interface shared by the seed tracker, the baselines and imported results.
+
+A tracker is initialised on one image with the target's contour in it, then
+fed the following images one by one. Everything a tracker reports is in the
+pixels of the images it is given (OpenCV convention, pixel centres at integer
+coordinates); its homography maps the **initialisation image** to the current
+one (the scorer composes it with the ground truth to compare).
+"""
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+TRACKING = "tracking"
+LOST = "lost"
+
+
+@dataclass
+class TrackStep:
+    """What a tracker reports for one image.
+
+    Attributes
+    ----------
+    contour_px : ndarray, shape (N, 2), float64, px, or None
+        The tracked contour, sample ``i`` corresponding to sample ``i`` of the
+        initialisation contour. None when the tracker has no estimate.
+    homography : ndarray, shape (3, 3), float64, or None
+        Initialisation image -> current image, px, ``H[2, 2] = 1``.
+    status : {"tracking", "lost"}
+        Whether the tracker believes it is on the target.
+    iterations : int
+        Iterations of the final refinement (0 if none).
+    covariance : ndarray, shape (d, d), or None
+        State covariance where the tracker has one (Kalman filter).
+    nis : float or None
+        Normalised innovation squared of the measurement update, with ``dof``.
+    dof : int or None
+        Degrees of freedom of ``nis`` (the number of measurements used).
+    timings_ms : dict of str to float
+        Wall time of each stage of this step, ms.
+    """
+
+    contour_px: np.ndarray | None
+    homography: np.ndarray | None
+    status: str = TRACKING
+    iterations: int = 0
+    covariance: np.ndarray | None = None
+    nis: float | None = None
+    dof: int | None = None
+    timings_ms: dict = field(default_factory=dict)
+
+
+class Tracker(Protocol):
+    """What the replay runner drives (see the module docstring)."""
+
+    name: str
+
+    def init(self, image, contour_px, camera):
+        """Start on ``image`` (uint8 (H, W) gray or (H, W, 3) RGB) with the target's
+        contour ``contour_px`` (N, 2) px; ``camera`` is a PinholeCamera or None."""
+
+    def track(self, image):
+        """Process the next image; returns a :class:`TrackStep`."""
+
+
+def to_gray(image):
+    """uint8 gray (H, W) of a gray or RGB image."""
+    import cv2
+
+    if image.ndim == 2:
+        return image
+    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+
+
+def apply_homography(H, points):
+    """Map (N, 2) px points through a 3x3 homography."""
+    h = np.column_stack([points, np.ones(len(points))]) @ np.asarray(H).T
+    return h[:, :2] / h[:, 2:3]
