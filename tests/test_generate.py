@@ -5,8 +5,12 @@ import pytest
 
 from vsreplay.errors import SpecError
 from vsreplay.synth import se3
-from vsreplay.synth.generate import add_noise, camera_from_spec, trajectory_from_spec
-from vsreplay.synth.generate import with_image_size
+from vsreplay.synth.generate import (
+    add_noise,
+    camera_from_spec,
+    trajectory_from_spec,
+    with_image_size,
+)
 from vsreplay.synth.scenarios import load_scenario
 
 
