@@ -35,6 +35,25 @@ def _parser():
     demo.add_argument("--frames", type=int, default=DEFAULT_DEMO_FRAMES)
     demo.add_argument("--out", type=Path, help="dataset folder (default datasets/out/NAME)")
 
+    sc = sub.add_parser("score", help="run trackers over datasets and score them")
+    sc.add_argument("datasets", type=Path, nargs="*", help="dataset folders")
+    sc.add_argument("--tracker", action="append", dest="trackers",
+                    help="tracker name (repeatable; default: seed and ecc)")
+    sc.add_argument("--out", type=Path, default=Path("runs"), help="root of the run folders")
+    sc.add_argument("--images", type=Path, help="score a plain image folder instead")
+    sc.add_argument("--init", type=Path, help="initial contour of --images (u v per line)")
+    sc.add_argument("--corners", type=Path, help="corner file of --images (8 numbers a line)")
+    sc.add_argument("--fps", type=float, default=25.0, help="frame rate of --images")
+    rp = sub.add_parser("report", help="write an HTML report of run folders")
+    rp.add_argument("runs", type=Path, nargs="+")
+    rp.add_argument("--out", type=Path, required=True)
+    gt = sub.add_parser("gate", help="check run folders against thresholds (exit 1 on fail)")
+    gt.add_argument("runs", type=Path, nargs="+")
+    gt.add_argument("--config", type=Path, required=True)
+    gt.add_argument("--baseline", type=Path)
+    gt.add_argument("--junit", type=Path)
+    gt.add_argument("--markdown", type=Path)
+
     synth = sub.add_parser("synth", help="generate, validate and inspect datasets")
     ss = synth.add_subparsers(dest="synth_command", required=True)
     ss.add_parser("list", help="list the named scenarios")
@@ -158,7 +177,92 @@ def cmd_demo(args):
     print(f"contact sheet: {sheet}")
 
 
-_COMMANDS = {"demo": cmd_demo, "list": cmd_list, "generate": cmd_generate,
+def _score_all(datasets, trackers, out_root):
+    from tqdm import tqdm
+
+    from vsreplay.replay.scoring import make_tracker_factory, score_dataset, write_scorecard
+    from vsreplay.synth.dataset import open_dataset
+
+    for name in trackers:
+        make_tracker_factory(name)  # unknown names fail before any work
+    run_dirs = []
+    for path in datasets:
+        ds = open_dataset(path)
+        ds.validate()
+        for name in trackers:
+            out = out_root / ds.manifest["scenario"] / name
+            with tqdm(total=ds.n_frames, desc=f"score {name} on {ds.manifest['scenario']}",
+                      unit="frame", file=sys.stderr) as bar:
+                score_dataset(ds, name, out, progress=lambda n: bar.update(n - bar.n))
+            run_dirs.append(out)
+    return write_scorecard(out_root, run_dirs), run_dirs
+
+
+def _print_scorecard(card):
+    keys = [("contour_error_mean_px", "contour px"), ("corner_rms_mean_px", "corner RMS px"),
+            ("precision_at_2px", "p@2"), ("failures_per_100_frames", "fail/100"),
+            ("time_median_ms", "median ms")]
+    print(f"{'scenario':<24} {'tracker':<8} " + " ".join(f"{h:>13}" for _, h in keys))
+    for r in card["runs"]:
+        vals = [r["summary"].get(k) for k, _ in keys]
+        print(f"{r['scenario']:<24} {r['tracker']:<8} " + " ".join(
+            f"{v:>13.3f}" if isinstance(v, float) else f"{v!s:>13}" for v in vals))
+    for name, s in card["pooled"].items():
+        vals = [s.get(k) for k, _ in keys]
+        print(f"{'(pooled)':<24} {name:<8} " + " ".join(
+            f"{v:>13.3f}" if isinstance(v, float) else f"{v!s:>13}" for v in vals))
+
+
+def cmd_score(args):
+    from vsreplay.replay.scoring import make_tracker_factory, read_init_contour, score_images
+    from vsreplay.synth.dataset import ImageFolder
+
+    trackers = args.trackers or ["seed", "ecc"]
+    if args.images is not None:
+        if args.init is None:
+            raise InputError("--images needs --init CONTOUR.txt (one 'u v' line per point)")
+        contour = read_init_contour(args.init)
+        folder = ImageFolder(args.images, corners=args.corners, fps=args.fps)
+        for name in trackers:
+            make_tracker_factory(name)
+        for name in trackers:
+            out = args.out / args.images.name / name
+            score_images(folder, contour, name, out, fps=args.fps)
+            print(f"run: {out}")
+        return
+    if not args.datasets:
+        raise InputError("score: give dataset folders, or --images DIR --init CONTOUR.txt")
+    card, _ = _score_all(args.datasets, trackers, args.out)
+    _print_scorecard(card)
+    print(f"runs: {args.out} (scorecard.json)")
+
+
+def cmd_report(args):
+    from vsreplay.reports.html import write_report
+    from vsreplay.replay.scoring import find_runs
+
+    runs = find_runs(args.runs)
+    write_report(runs, args.out)
+    print(f"report: {args.out}")
+
+
+def cmd_gate(args):
+    from vsreplay.reports.gate import load_gate_config, run_gate, write_junit, write_markdown
+    from vsreplay.replay.scoring import find_runs
+
+    config = load_gate_config(args.config)
+    result = run_gate(find_runs(args.runs), config, baseline_dir=args.baseline)
+    if args.junit:
+        write_junit(result, args.junit)
+    if args.markdown:
+        write_markdown(result, args.markdown)
+    for check in result.checks:
+        print(("PASS " if check.passed else "FAIL ") + check.message)
+    print("gate: " + ("passed" if result.passed else "FAILED"))
+    return 0 if result.passed else 1
+
+
+_COMMANDS = {"demo": cmd_demo, "score": cmd_score, "report": cmd_report, "gate": cmd_gate, "list": cmd_list, "generate": cmd_generate,
              "validate": cmd_validate, "info": cmd_info}
 
 
@@ -172,14 +276,14 @@ def main(argv=None):
     signal.signal(signal.SIGTERM, _terminate)  # clean up partial output on kill -TERM
     name = args.synth_command if args.command == "synth" else args.command
     try:
-        _COMMANDS[name](args)
+        rc = _COMMANDS[name](args)
     except VsreplayError as e:
         print(f"vsreplay: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("vsreplay: interrupted", file=sys.stderr)
         return 130
-    return 0
+    return rc or 0
 
 
 if __name__ == "__main__":

@@ -1,0 +1,132 @@
+"""Run a tracker over a dataset frame by frame (the VOT-style re-initialisation protocol).
+
+The tracker is initialised on frame 0 with the true contour. After each step the
+contour error against the truth is checked; above ``fail_px`` the frame counts as
+a failure, the next ``skip`` frames are not processed, and the tracker is
+initialised again on the following frame with its true contour (as the VOT and MTF
+toolkits do). A tracker that raises is scored as failing on that frame.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vsreplay.replay.api import LOST, apply_homography
+from vsreplay.replay.metrics import contour_to_curve_error
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Failure and re-initialisation rules (px, frames)."""
+
+    fail_px: float = 10.0
+    skip: int = 5
+    burn_in: int = 0
+
+
+@dataclass
+class RunRecord:
+    """What the runner records per processed frame (lists, one entry per frame)."""
+
+    rows: list = field(default_factory=list)
+    contours: dict = field(default_factory=dict)
+
+
+def _visible_error(contour, truth_uv, flags):
+    vis = flags == 0
+    if contour is None or not np.all(np.isfinite(contour)) or vis.sum() < 2:
+        return np.inf
+    return contour_to_curve_error(contour[vis], truth_uv, flags)
+
+
+def run_tracker(make_tracker, dataset, protocol=Protocol(), progress=None):
+    """Replay ``dataset`` through a tracker made by ``make_tracker()``.
+
+    Parameters
+    ----------
+    make_tracker : callable
+        Returns a fresh tracker (see :mod:`vsreplay.replay.api`).
+    dataset : Dataset
+    protocol : Protocol
+    progress : callable, optional
+        Called with the number of frames done.
+
+    Returns
+    -------
+    rows : list of dict
+        One per frame: frame, event (init / track / skip), status, failure, the
+        tracker's homography (init -> current), its reference frame, timings.
+    contours : ndarray, shape (T, N, 2), float64
+        The tracked contour per frame (NaN where none).
+    """
+    uv, flags = dataset.contours()
+    T, N = uv.shape[:2]
+    contours = np.full((T, N, 2), np.nan)
+    rows = []
+    tracker, init_frame, skip_until = None, None, -1
+    for frame in dataset.frames():
+        k = frame.index
+        row = {"frame": k, "event": "track", "status": "", "failure": False, "init_frame": -1,
+               "error_raised": ""}
+        if k <= skip_until:
+            row["event"] = "skip"
+            rows.append(row)
+            continue
+        if tracker is None:
+            tracker = make_tracker()
+            t0 = time.perf_counter()
+            tracker.init(frame.image, np.array(uv[k]), dataset.camera)
+            row.update(event="init", status="tracking", init_ms=1e3 * (time.perf_counter() - t0))
+            init_frame = k
+            contours[k] = uv[k]
+            row["init_frame"] = k
+            row["H"] = np.eye(3)
+            rows.append(row)
+            continue
+        row["init_frame"] = init_frame
+        try:
+            t0 = time.perf_counter()
+            step = tracker.track(frame.image)
+            row["step_ms"] = 1e3 * (time.perf_counter() - t0)
+        except Exception as e:  # a diverging tracker is a result, not a crash
+            step = None
+            row["error_raised"] = f"{type(e).__name__}: {e}"[:200]
+        contour = None if step is None else step.contour_px
+        err = _visible_error(contour, uv[k], flags[k])
+        if step is not None:
+            row["status"] = step.status
+            row["iterations"] = step.iterations
+            row["nis"] = np.nan if step.nis is None else float(step.nis)
+            row["dof"] = 0 if step.dof is None else int(step.dof)
+            for name, ms in step.timings_ms.items():
+                row[f"t_{name}"] = float(ms)
+            if step.homography is not None:
+                row["H"] = np.asarray(step.homography, dtype=np.float64)
+            if step.covariance is not None and hasattr(tracker, "shape_error"):
+                row["nees"], row["nees_dof"] = tracker.shape_error(uv[k], step)
+            if contour is not None:
+                contours[k] = contour
+        else:
+            row["status"] = LOST
+        if not np.isfinite(err) or err > protocol.fail_px:
+            row["failure"] = True
+            tracker, skip_until = None, k + protocol.skip
+        rows.append(row)
+        if progress is not None:
+            progress(k + 1)
+    return rows, contours
+
+
+def homography_to_truth(H_init2cur, G_ref2init, G_ref2cur):
+    """Compare a tracker's homography with the truth in reference-view pixels.
+
+    Returns the tracker's estimate of ``G_ref2cur`` (3, 3) = ``H_init2cur @ G_ref2init``.
+    """
+    G = np.asarray(H_init2cur) @ np.asarray(G_ref2init)
+    return G / G[2, 2]
+
+
+def mapped(G, points):
+    """Points (N, 2) px mapped by G (N, 2)."""
+    return apply_homography(G, points)

@@ -1,0 +1,403 @@
+"""Score trackers on datasets: per-frame tables, summaries with units, run folders.
+
+A run folder (one tracker on one dataset)::
+
+    run.json        metric spec version, tracker and its configuration, dataset
+                    (path, scenario, seed, manifest sha256), protocol, summary (value and
+                    unit of every metric), error by occlusion bin, timing by stage
+    frames.parquet  one row per frame (see ``frame_table``)
+    contours.npy    (T, N, 2) float64 px: the tracked contour (NaN where none)
+"""
+
+import hashlib
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+import vsreplay
+from vsreplay.errors import InputError
+from vsreplay.replay import metrics
+from vsreplay.replay.features import decompose_homography, normalized_area, normalized_features
+from vsreplay.replay.runner import Protocol, homography_to_truth, mapped, run_tracker
+
+
+def tracker_names():
+    """Names accepted by :func:`make_tracker`."""
+    from vsreplay.replay.baselines import BASELINES
+
+    return ["seed", *sorted(BASELINES)]
+
+
+def make_tracker_factory(name, fps=25.0):
+    """A zero-argument factory of the tracker called ``name``; InputError if unknown."""
+    from vsreplay.replay.baselines import BASELINES, make_baseline
+    from vsreplay.replay.shape_tracker import ShapeTracker, ShapeTrackerConfig
+
+    if name == "seed":
+        cfg = ShapeTrackerConfig(fps=fps)
+        return lambda: ShapeTracker(cfg)
+    if name in BASELINES:
+        return lambda: make_baseline(name)
+    raise InputError(f"--tracker {name!r}: no such tracker; known: {', '.join(tracker_names())}")
+
+
+def _G(row):
+    return np.array([[row[f"H_{i}{j}"] for j in range(3)] for i in range(3)])
+
+
+def _corners(row):
+    if "corner0_u" not in row:
+        return None
+    return np.array([[row[f"corner{i}_u"], row[f"corner{i}_v"]] for i in range(4)])
+
+
+class _FeatureTruth:
+    """Features of the truth, and of a tracker's contour and homography (seed paper III)."""
+
+    def __init__(self, ds):
+        self.cam = ds.camera
+        ref_uv = ds.reference_contour()
+        self.ref_uv = ref_uv
+        self.area_desired = normalized_area(ref_uv, self.cam)
+        self.depth_desired = float(ds.manifest["reference"]["truth"]["obj2cam_23"])
+        self.ref_points = ref_uv[:: max(1, len(ref_uv) // 16)]
+
+    def moments(self, contour):
+        f = normalized_features(contour, self.cam, self.area_desired, self.depth_desired)
+        return np.asarray(f.s)
+
+    def thetau(self, G):
+        d = decompose_homography(G, self.cam, self.ref_points)
+        return np.asarray(d.current2desired_thetau)
+
+
+def frame_table(ds, rows, contours):
+    """Per-frame metrics of one run.
+
+    Columns: frame, event (init/track/skip), status (tracker's), failure, scored (a
+    tracked frame that did not fail), contour_error_px (to the visible true contour),
+    alignment_error_px (sample-to-sample), corner_rms_px, corner_mean_px,
+    homography_error_px (all contour samples mapped through the estimated reference ->
+    current homography, hidden ones too), s_x/s_y/s_a errors (m), thetau_error_deg,
+    occluded_fraction, inview_fraction, nis, dof, nees, nees_dof, and the timings
+    ``t_<stage>`` (ms) and ``step_ms``.
+    """
+    truth = ds.truth()
+    uv, flags = ds.contours()
+    ref_uv = ds.reference_contour()
+    feats = _FeatureTruth(ds) if ds.manifest["target"]["planar"] else None
+    out = []
+    for r in rows:
+        k = r["frame"]
+        t = truth.iloc[k].to_dict()
+        rec = {key: v for key, v in r.items() if key not in ("H",)}
+        rec["occluded_fraction"] = t.get("occluded_fraction", np.nan)
+        rec["inview_fraction"] = t.get("inview_fraction", np.nan)
+        rec["scored"] = r["event"] == "track" and not r["failure"]
+        c = contours[k]
+        if r["event"] != "skip" and np.all(np.isfinite(c)):
+            vis = flags[k] == 0
+            rec["contour_error_px"] = metrics.contour_to_curve_error(c[vis], uv[k], flags[k]) \
+                if vis.sum() > 1 else np.nan
+            rec["alignment_error_px"] = float(np.mean(np.linalg.norm(c[vis] - uv[k][vis],
+                                                                     axis=1))) \
+                if vis.any() else np.nan
+        else:
+            rec["contour_error_px"] = rec["alignment_error_px"] = np.nan
+        if "H" in r and "H_00" in t:
+            G_est = homography_to_truth(r["H"], _G(truth.iloc[r["init_frame"]]), _G(t))
+            rec["homography_error_px"] = float(np.mean(np.linalg.norm(
+                mapped(G_est, ref_uv) - uv[k], axis=1)))
+            ref_corners = _corners(ds.manifest["reference"]["truth"])
+            if ref_corners is not None:
+                rec["corner_rms_px"], rec["corner_mean_px"] = metrics.corner_errors(
+                    mapped(G_est, ref_corners), _corners(t))
+            if feats is not None and rec["scored"]:
+                _feature_errors(rec, feats, c, uv[k], G_est, _G(t))
+        out.append(rec)
+    return pd.DataFrame(out)
+
+
+def _feature_errors(rec, feats, contour, true_contour, G_est, G_true):
+    try:
+        ds_ = feats.moments(contour) - feats.moments(true_contour)
+        rec["s_x_error"], rec["s_y_error"], rec["s_a_error"] = (float(abs(x)) for x in ds_)
+        d = feats.thetau(G_est) - feats.thetau(G_true)
+        rec["thetau_error_deg"] = float(np.rad2deg(np.linalg.norm(d)))
+    except (ValueError, np.linalg.LinAlgError):
+        rec["thetau_error_deg"] = np.nan
+
+
+def _col(df, name):
+    return df[name].to_numpy(dtype=np.float64) if name in df else np.full(len(df), np.nan)
+
+
+def _mean(x):
+    x = x[np.isfinite(x)]
+    return float(np.mean(x)) if len(x) else None
+
+
+def summarize(df, fps):
+    """Summary metrics (dict of name -> value; units in :data:`metrics.UNITS`)."""
+    scored = df[df["scored"]] if len(df) else df
+    err = _col(scored, "contour_error_px")
+    corner = _col(scored, "corner_rms_px")
+    prec_on = np.where(np.isfinite(corner), corner, err)  # corners where the target has them
+    processed = int((df["event"] != "skip").sum())
+    failures = int(df["failure"].sum())
+    s = {
+        "frames": int(len(df)), "scored_frames": int(len(scored)),
+        "contour_error_mean_px": _mean(err),
+        "contour_error_median_px": float(np.nanmedian(err)) if np.isfinite(err).any() else None,
+        "contour_error_p95_px": float(np.nanpercentile(err, 95)) if np.isfinite(err).any()
+        else None,
+        "corner_rms_mean_px": _mean(corner),
+        "corner_mean_mean_px": _mean(_col(scored, "corner_mean_px")),
+        "homography_error_mean_px": _mean(_col(scored, "homography_error_px")),
+        "failures": failures,
+        "failures_per_100_frames": 100.0 * failures / max(processed, 1),
+        "s_x_error_mean": _mean(_col(scored, "s_x_error")),
+        "s_y_error_mean": _mean(_col(scored, "s_y_error")),
+        "s_a_error_mean": _mean(_col(scored, "s_a_error")),
+        "thetau_error_mean_deg": _mean(_col(scored, "thetau_error_deg")),
+    }
+    for t, v in metrics.precision_curve(prec_on).items():
+        s[f"precision_at_{int(t)}px"] = v
+    tracked = df[df["event"] == "track"]
+    p, r = metrics.loss_detection(tracked["status"] == "lost", tracked["failure"])
+    s["loss_detection_precision"], s["loss_detection_recall"] = _none(p), _none(r)
+    nis, dof = _col(tracked, "nis"), _col(tracked, "dof")
+    ok = np.isfinite(nis) & (dof > 0)
+    s["nis_mean_per_dof"] = _mean(nis[ok] / dof[ok]) if ok.any() else None
+    s["nis_in_95_bounds"] = _none(metrics.chi2_fraction_inside(nis, dof))
+    nees, ndof = _col(tracked, "nees"), _col(tracked, "nees_dof")
+    ok = np.isfinite(nees) & (ndof > 0)
+    s["nees_mean_per_dof"] = _mean(nees[ok] / ndof[ok]) if ok.any() else None
+    s["nees_in_95_bounds"] = _none(metrics.chi2_fraction_inside(nees, ndof))
+    rec = metrics.recovery_frames(_col(df, "occluded_fraction"), _col(df, "contour_error_px"))
+    s["recovery_frames_mean"] = float(np.mean(rec)) if rec else None
+    steps = _col(tracked, "step_ms")
+    steps = steps[np.isfinite(steps)]
+    s["time_median_ms"] = float(np.median(steps)) if len(steps) else None
+    s["time_p95_ms"] = float(np.percentile(steps, 95)) if len(steps) else None
+    s["fps"] = 1000.0 / s["time_median_ms"] if s["time_median_ms"] else None
+    drops = metrics.realtime_drops(steps, fps) if len(steps) else 0
+    s["realtime_dropped_frames"] = int(drops)
+    s["realtime_dropped_fraction"] = drops / max(len(steps), 1)
+    return s
+
+
+def _none(x):
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def stage_timing(df):
+    """Median and p95 (ms) of each ``t_<stage>`` column over tracked frames."""
+    tracked = df[df["event"] == "track"]
+    out = {}
+    for c in sorted(c for c in df.columns if c.startswith("t_")):
+        x = tracked[c].to_numpy(dtype=np.float64)
+        x = x[np.isfinite(x)]
+        if len(x):
+            out[c[2:]] = {"median_ms": float(np.median(x)), "p95_ms": float(np.percentile(x, 95))}
+    return out
+
+
+def _sha256(path):
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def score_dataset(ds, tracker_name, out_dir, protocol=Protocol(), progress=None):
+    """Run and score one tracker on one dataset; writes the run folder atomically.
+
+    Returns
+    -------
+    dict
+        The content of ``run.json``.
+    """
+    factory = make_tracker_factory(tracker_name, fps=ds.fps)
+    rows, contours = run_tracker(factory, ds, protocol, progress)
+    df = frame_table(ds, rows, contours)
+    summary = summarize(df, ds.fps)
+    run = {
+        "metric_spec_version": metrics.METRIC_SPEC_VERSION,
+        "vsreplay_version": vsreplay.__version__,
+        "tracker": {"name": tracker_name, "config": _tracker_config(factory)},
+        "dataset": {"path": str(Path(ds.path).resolve()), "scenario": ds.manifest["scenario"],
+                    "seed": ds.manifest["seed"], "frames": ds.n_frames, "fps": ds.fps,
+                    "manifest_sha256": _sha256(Path(ds.path) / "manifest.json")},
+        "protocol": {"fail_px": protocol.fail_px, "skip_frames": protocol.skip,
+                     "reinit": "true contour of the frame after the skip"},
+        "summary": {k: {"value": v, "unit": metrics.UNITS.get(k, "")} for k, v in summary.items()},
+        "occlusion_bins": metrics.binned_by_occlusion(
+            _col(df[df["scored"] | df["failure"]], "contour_error_px"),
+            _col(df[df["scored"] | df["failure"]], "occluded_fraction"),
+            df[df["scored"] | df["failure"]]["failure"].to_numpy()),
+        "stage_timing_ms": stage_timing(df),
+    }
+    _write_run(Path(out_dir), run, df, contours)
+    return run
+
+
+def _tracker_config(factory):
+    t = factory()
+    cfg = getattr(t, "cfg", None)
+    if cfg is not None and hasattr(cfg, "__dataclass_fields__"):
+        from dataclasses import asdict
+
+        return asdict(cfg)
+    return {k: v for k, v in vars(t).items() if isinstance(v, int | float | str | bool)}
+
+
+def _write_run(out_dir, run, df, contours):
+    tmp = out_dir.parent / f".{out_dir.name}.partial-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    df.to_parquet(tmp / "frames.parquet", index=False)
+    np.save(tmp / "contours.npy", contours)
+    (tmp / "run.json").write_text(json.dumps(run, indent=1, default=_json_default) + "\n")
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    tmp.rename(out_dir)
+
+
+def _json_default(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
+
+
+def read_run(path):
+    """Read a run folder: ``(run dict, frames DataFrame)``; InputError if it is not one."""
+    path = Path(path)
+    try:
+        run = json.loads((path / "run.json").read_text())
+        df = pd.read_parquet(path / "frames.parquet")
+    except (OSError, ValueError) as e:
+        raise InputError(f"{path}: not a vsreplay run folder (run.json, frames.parquet): "
+                         f"{e}") from None
+    if run.get("metric_spec_version") != metrics.METRIC_SPEC_VERSION:
+        raise InputError(f"{path / 'run.json'}: field 'metric_spec_version': expected "
+                         f"{metrics.METRIC_SPEC_VERSION!r}, found "
+                         f"{run.get('metric_spec_version')!r}")
+    return run, df
+
+
+def find_runs(paths):
+    """Run folders (containing run.json) given directly or anywhere below ``paths``."""
+    out = []
+    for p in map(Path, paths):
+        if (p / "run.json").is_file():
+            out.append(p)
+        elif p.is_dir():
+            out += sorted(q.parent for q in p.rglob("run.json")
+                          if not any(part.startswith(".") for part in q.parts))
+        else:
+            raise InputError(f"{p}: no such run folder")
+    if not out:
+        raise InputError(f"{', '.join(map(str, paths))}: no run folders (run.json) found")
+    return out
+
+
+def pooled(runs_and_frames, fps=25.0):
+    """Summary over the frames of several runs of one tracker (frame-weighted)."""
+    df = pd.concat([df for _, df in runs_and_frames], ignore_index=True)
+    return summarize(df, fps)
+
+
+def write_scorecard(root, run_dirs):
+    """``scorecard.json`` in ``root``: per-run summaries and pooled ones per tracker."""
+    loaded = [(p, *read_run(p)) for p in run_dirs]
+    per_tracker = {}
+    for _, run, df in loaded:
+        per_tracker.setdefault(run["tracker"]["name"], []).append((run, df))
+    card = {
+        "metric_spec_version": metrics.METRIC_SPEC_VERSION,
+        "units": metrics.UNITS,
+        "runs": [{"path": str(p), "tracker": run["tracker"]["name"],
+                  "scenario": run["dataset"]["scenario"],
+                  "summary": {k: v["value"] for k, v in run["summary"].items()}}
+                 for p, run, _ in loaded],
+        "pooled": {name: pooled(items, items[0][0]["dataset"]["fps"])
+                   for name, items in per_tracker.items()},
+    }
+    Path(root).mkdir(parents=True, exist_ok=True)
+    (Path(root) / "scorecard.json").write_text(json.dumps(card, indent=1,
+                                                          default=_json_default) + "\n")
+    return card
+
+
+def read_init_contour(path):
+    """An initial contour file: one ``u v`` line (px) per point, >= 4 points."""
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read the initial contour: {e}") from None
+    pts = []
+    for i, line in enumerate(lines, start=1):
+        body = line.split("#", 1)[0].replace(",", " ").strip()
+        if not body:
+            continue
+        try:
+            u, v = (float(x) for x in body.split())
+        except ValueError:
+            raise InputError(f"{path}:{i}: expected two numbers 'u v', found {body!r}") from None
+        if not (np.isfinite(u) and np.isfinite(v)):
+            raise InputError(f"{path}:{i}: expected finite numbers, found {body!r}")
+        pts.append((u, v))
+    if len(pts) < 4:
+        raise InputError(f"{path}: expected at least 4 contour points, found {len(pts)}")
+    return np.asarray(pts)
+
+
+def score_images(folder, init_contour, tracker_name, out_dir, fps=25.0):
+    """Run a tracker over a plain image folder (a real recording): timings, status, the
+    tracked contour and, where a corner file gives them, corner errors. Returns run.json."""
+    factory = make_tracker_factory(tracker_name, fps=fps)
+    tracker = factory()
+    frames = folder.frames()
+    first = next(frames)
+    tracker.init(first.image, init_contour, None)
+    rows = [{"frame": 0, "event": "init", "status": "tracking", "failure": False,
+             "scored": False}]
+    contours = [init_contour]
+    corners0 = _corners(first.truth)
+    H0_inv = None
+    if corners0 is not None:
+        from vsreplay.replay.shape_tracker import homography_from_points
+
+        H0_inv = homography_from_points(corners0, corners0)
+    for fr in frames:
+        step = tracker.track(fr.image)
+        row = {"frame": fr.index, "event": "track", "status": step.status, "failure": False,
+               "scored": True, **{f"t_{k}": v for k, v in step.timings_ms.items()}}
+        row["step_ms"] = step.timings_ms.get("total_ms", np.nan)
+        true_c = _corners(fr.truth)
+        if true_c is not None and step.homography is not None and H0_inv is not None:
+            row["corner_rms_px"], row["corner_mean_px"] = metrics.corner_errors(
+                mapped(step.homography, corners0), true_c)
+        rows.append(row)
+        contours.append(step.contour_px if step.contour_px is not None
+                        else np.full_like(init_contour, np.nan))
+    df = pd.DataFrame(rows)
+    summary = summarize(df, fps)
+    run = {"metric_spec_version": metrics.METRIC_SPEC_VERSION,
+           "vsreplay_version": vsreplay.__version__,
+           "tracker": {"name": tracker_name, "config": _tracker_config(factory)},
+           "dataset": {"path": str(Path(folder.path).resolve()), "scenario": Path(
+               folder.path).name, "seed": None, "frames": len(folder), "fps": fps,
+               "kind": "image folder"},
+           "protocol": {"fail_px": None, "skip_frames": 0, "reinit": "none (no truth)"},
+           "summary": {k: {"value": v, "unit": metrics.UNITS.get(k, "")}
+                       for k, v in summary.items()},
+           "occlusion_bins": [], "stage_timing_ms": stage_timing(df)}
+    _write_run(Path(out_dir), run, df, np.stack(contours))
+    return run

@@ -1,0 +1,321 @@
+"""The seed paper's contour tracker (Li, Chaumette, Tahri, Sec. II), with ERRATA 1-2.
+
+Per frame:
+
+1. **Predict** the affine shape vector ``X`` (Eq. (3)) with AR(2) dynamics, separate
+   for translation and deformation (ERRATA 1).
+2. **Measure** along the normals of the predicted contour: one 1-D
+   derivative-of-Gaussian search per sample (:mod:`vsreplay.replay.edges`), the
+   line's half-length three predicted standard deviations along that normal.
+   Edges of the wrong polarity are ignored; innovations beyond 3 sigma are gated out.
+3. **Update** the Kalman filter (information form; its NIS is reported).
+4. **Match** under the full perspective model (Sec. II-C): starting from the
+   homography of the updated contour, alternate a short search along the normals
+   of the mapped template with a Gauss-Newton step of the eight homography
+   parameters on the **normal** residuals (point-to-line, rather than Eq. (10)'s
+   point-to-point, which pulls samples along the contour too), in Hartley-normalised
+   coordinates (ERRATA 2), with Tukey IRLS weights so that clutter, shadow and
+   occluder edges do not drag the fit. It stops when no sample moves by more than
+   ``match_tol_px`` or after ``match_iterations``.
+5. The filter's state is reset to the affine part of the matched contour, and the
+   perspective remainder is carried to the next prediction.
+
+The template is the initialisation contour; its smooth normals come from a closed
+cubic B-spline fitted to it. The tracker says it has lost the target when too few
+normals find an edge or too few samples agree with the fit; while lost it coasts
+on the prediction and re-acquires as soon as enough edges line up again.
+"""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from vsreplay.replay import bspline, kalman
+from vsreplay.replay.api import LOST, TRACKING, TrackStep, apply_homography, to_gray
+from vsreplay.replay.edges import EdgeSearch
+
+
+@dataclass(frozen=True)
+class ShapeTrackerConfig:
+    """Parameters of :class:`ShapeTracker` (units in the names; rates per second)."""
+
+    n_samples: int = 128
+    n_control: int = 32
+    fps: float = 25.0
+    translation_beta: float = 1.0
+    translation_omega: float = 0.0
+    translation_rms_px: float = 150.0
+    deformation_beta: float = 1.0
+    deformation_omega: float = 0.0
+    deformation_rms: float = 0.3
+    measurement_sigma_px: float = 1.0
+    min_half_length_px: float = 4.0
+    max_half_length_px: float = 25.0
+    init_translation_std_px: float = 2.0
+    init_deformation_std: float = 0.01
+    edge_sigma_px: float = 1.2
+    edge_threshold: float = 6.0
+    match_iterations: int = 10
+    match_half_length_px: float = 4.0
+    match_tol_px: float = 0.02
+    tukey_c: float = 4.685
+    min_valid_fraction: float = 0.25
+    min_inlier_fraction: float = 0.3
+
+
+def _normalizer(points):
+    """Hartley normalisation: a similarity T with the points centred, mean distance sqrt 2."""
+    c = points.mean(axis=0)
+    d = np.mean(np.linalg.norm(points - c, axis=1))
+    s = np.sqrt(2.0) / max(d, 1e-12)
+    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+
+
+def homography_from_points(src, dst):
+    """Least-squares homography ``dst ~ H src`` (DLT on Hartley-normalised points), H[2,2]=1."""
+    Ts, Td = _normalizer(src), _normalizer(dst)
+    s = apply_homography(Ts, src)
+    d = apply_homography(Td, dst)
+    n = len(s)
+    A = np.zeros((2 * n, 9))
+    A[0::2, 0:2], A[0::2, 2] = s, 1.0
+    A[0::2, 6:8], A[0::2, 8] = -d[:, :1] * s, -d[:, 0]
+    A[1::2, 3:5], A[1::2, 5] = s, 1.0
+    A[1::2, 6:8], A[1::2, 8] = -d[:, 1:] * s, -d[:, 1]
+    h = np.linalg.svd(A)[2][-1].reshape(3, 3)
+    H = np.linalg.inv(Td) @ h @ Ts
+    return H / H[2, 2]
+
+
+def _tukey(r, c):
+    w = (1.0 - (r / c) ** 2) ** 2
+    return np.where(np.abs(r) < c, w, 0.0)
+
+
+class ShapeTracker:
+    """Kalman filter in affine shape space + perspective image matching (see module doc).
+
+    Parameters
+    ----------
+    config : ShapeTrackerConfig, optional
+    """
+
+    name = "seed"
+
+    def __init__(self, config=None):
+        self.cfg = config or ShapeTrackerConfig()
+        c = self.cfg
+        self.edges = EdgeSearch(sigma=c.edge_sigma_px, threshold=c.edge_threshold)
+        self.match_edges = EdgeSearch(sigma=c.edge_sigma_px, threshold=c.edge_threshold)
+        self.F, self.Q = kalman.ar2_model(
+            [(2, c.translation_beta, c.translation_omega, c.translation_rms_px),
+             (4, c.deformation_beta, c.deformation_omega, c.deformation_rms)], 1.0 / c.fps)
+
+    # ------------------------------------------------------------------ set-up
+
+    def init(self, image, contour_px, camera=None):
+        """Start on ``image`` with the target contour ``contour_px`` (N, 2) px."""
+        contour = np.asarray(contour_px, dtype=np.float64)
+        if contour.ndim != 2 or contour.shape[1] != 2 or len(contour) < 4:
+            raise ValueError(f"contour_px: expected shape (N >= 4, 2), got {contour.shape}")
+        self.contour0 = contour
+        idx = np.round(np.linspace(0, len(contour), self.cfg.n_samples, endpoint=False))
+        self.template = contour[idx.astype(int) % len(contour)]
+        # the shape space is centred on the template's centroid: a small rotation or scale
+        # must not move the target by its distance from the image origin
+        self.centre = self.template.mean(axis=0)
+        self.centred = self.template - self.centre
+        self.spline = bspline.ClosedBSpline(min(self.cfg.n_control, len(self.template) // 2),
+                                            len(self.template))
+        self._pinv = np.linalg.pinv(self.spline.B)
+        self.J = bspline.point_jacobian(self.centred)  # (M, 2, 6)
+        gray = self._gray(image)
+        normals = self._normals(self.template)
+        self.polarity = self._polarity(gray, self.template, normals)
+        self.profiles = self.edges.profiles(gray, self.template, normals)
+        self.H = np.eye(3)
+        self.residual = np.zeros_like(self.template)  # perspective remainder of the contour
+        c = self.cfg
+        P0 = np.diag(([c.init_translation_std_px ** 2] * 2 + [c.init_deformation_std ** 2] * 4)
+                     * 2)
+        self.kf = kalman.KalmanFilter(np.zeros(12), P0, self.F, self.Q)
+        self.lost = False
+
+    def _gray(self, image):
+        return to_gray(image).astype(np.float32)
+
+    def _normals(self, points):
+        """Unit normals (M, 2) of the closed curve through ``points`` (its B-spline fit),
+        oriented outwards."""
+        Q = self._pinv @ points
+        n = self.spline.normals(Q)
+        area2 = np.sum(points[:, 0] * np.roll(points[:, 1], -1)
+                       - np.roll(points[:, 0], -1) * points[:, 1])
+        return n if area2 > 0 else -n  # image y is down: positive area = clockwise seen
+
+    def _polarity(self, gray, points, normals):
+        """Sign of the intensity gradient along each outward normal at the template."""
+        t, g, _ = self.edges.gradient(gray, points, normals, 2.0)
+        centre = np.abs(t) <= 2.0
+        k = np.argmax(np.abs(g[:, centre]), axis=1)
+        pol = np.sign(g[:, centre][np.arange(len(points)), k])
+        pol[pol == 0] = 1.0
+        return pol
+
+    # ------------------------------------------------------------------ per frame
+
+    def track(self, image):
+        """Track the target in the next image; returns a :class:`TrackStep`."""
+        timings = {}
+        t0 = time.perf_counter()
+        gray = self._gray(image)
+        x_prev = self.kf.x[:6].copy()
+        self.kf.predict()
+        t1 = time.perf_counter()
+        timings["predict_ms"] = 1e3 * (t1 - t0)
+        predicted, carried = self._contour(self.kf.x[:6], x_prev)
+        normals = self._normals(predicted)
+        z, H, valid = self._measure(gray, predicted, carried, normals)
+        t2 = time.perf_counter()
+        timings["measure_ms"] = 1e3 * (t2 - t1)
+        nis, dof = None, 0
+        enough = valid.mean() >= self.cfg.min_valid_fraction
+        if enough:
+            nis, dof = self._robust_update(z[valid], H[valid])
+        t3 = time.perf_counter()
+        timings["update_ms"] = 1e3 * (t3 - t2)
+        iterations, inliers = 0, 0.0
+        if enough:
+            start, _ = self._contour(self.kf.x[:6], x_prev)
+            H_img, iterations, inliers = self._match(gray, homography_from_points(
+                self.template, start))
+            matched = apply_homography(H_img, self.template)
+            self._reset_state(matched)
+            self.H = H_img
+        t4 = time.perf_counter()
+        timings["match_ms"] = 1e3 * (t4 - t3)
+        self.lost = not enough or inliers < self.cfg.min_inlier_fraction
+        if self.lost:
+            self.H = homography_from_points(self.template,
+                                            self._contour(self.kf.x[:6], x_prev)[0])
+        timings["total_ms"] = 1e3 * (time.perf_counter() - t0)
+        return TrackStep(
+            contour_px=apply_homography(self.H, self.contour0), homography=self.H.copy(),
+            status=LOST if self.lost else TRACKING, iterations=iterations,
+            covariance=self.kf.P[:6, :6].copy(), nis=nis, dof=dof, timings_ms=timings)
+
+    def shape_error(self, true_contour_px, step):
+        """NEES of the filter's shape vector against the truth: ``(nees, dof = 6)``.
+
+        The true shape vector is the affine fit of the true contour, sampled where the
+        template was, to the centred template; the covariance is the step's."""
+        idx = np.round(np.linspace(0, len(true_contour_px), self.cfg.n_samples,
+                                   endpoint=False)).astype(int) % len(true_contour_px)
+        A, t = bspline.fit_affine(self.centred, np.asarray(true_contour_px)[idx])
+        e = self.kf.x[:6] - bspline.shape_vector(A, t - self.centre)
+        P = step.covariance
+        return float(e @ np.linalg.solve(P, e)), 6
+
+    def _contour(self, X, X_prev):
+        """Contour points (M, 2) for shape vector ``X`` and the perspective remainder they
+        include: the last frame's remainder carried by the affine increment."""
+        A, t = bspline.affine_of(X)
+        A0, _ = bspline.affine_of(X_prev)
+        carried = self.residual @ (A @ np.linalg.inv(A0)).T
+        return self.centred @ A.T + self.centre + t + carried, carried
+
+    def _measure(self, gray, predicted, carried, normals):
+        """Edge measurements along the normals: (z (M,), H (M, 12), valid (M,))."""
+        c = self.cfg
+        Pxx = self.kf.P[:6, :6]
+        Hn = np.einsum("mk,mkj->mj", normals, self.J)  # n^T dr/dX, (M, 6)
+        var = np.einsum("mj,jk,mk->m", Hn, Pxx, Hn)
+        sigma = np.sqrt(var + c.measurement_sigma_px ** 2)
+        half = np.clip(3.0 * sigma, c.min_half_length_px, c.max_half_length_px)
+        offset, _ = self.edges.search(gray, predicted, normals, half, self.polarity,
+                                      sigma_prior=sigma, templates=self.profiles)
+        valid = np.isfinite(offset) & (np.abs(offset) <= 3.0 * sigma)
+        # a linear measurement of X: n^T (detected - remainder - r*) = n^T (dr/dX) X,
+        # the remainder held at its predicted value
+        detected = predicted + np.nan_to_num(offset)[:, None] * normals
+        z = np.einsum("mk,mk->m", normals, detected - carried - self.template)  # r* = c + r*_c
+        H = np.zeros((len(z), 12))
+        H[:, :6] = Hn
+        return z, H, valid
+
+    def _robust_update(self, z, H, iterations=3):
+        """Kalman update with Tukey IRLS: outlying edges get their variance inflated (to
+        infinity beyond the Tukey cut). Returns (NIS, dof) of the final update, counting
+        the measurements that kept a weight."""
+        c = self.cfg
+        x, P = self.kf.x.copy(), self.kf.P.copy()
+        var = np.full(len(z), c.measurement_sigma_px ** 2)
+        w = np.ones(len(z))
+        for _ in range(iterations):
+            keep = w > 1e-6
+            x_post, P_post, _, nis = kalman.update_information(x, P, z[keep], H[keep],
+                                                               var[keep] / w[keep])
+            r = z - H @ x_post
+            scale = max(1.4826 * np.median(np.abs(r - np.median(r))), c.measurement_sigma_px)
+            w = _tukey(r, c.tukey_c * scale)
+        self.kf.x, self.kf.P, self.kf.nis = x_post, P_post, nis
+        return nis, int(keep.sum())
+
+    def _match(self, gray, H0):
+        """Perspective refinement (module doc, step 4): returns (H, iterations, inliers)."""
+        c = self.cfg
+        Ts = _normalizer(self.template)
+        ps = apply_homography(Ts, self.template)
+        Td = _normalizer(apply_homography(H0, self.template))
+        Hn = Td @ H0 @ np.linalg.inv(Ts)
+        inliers = 0.0
+        it = 0
+        for it in range(1, c.match_iterations + 1):
+            pts = apply_homography(H0, self.template)
+            normals = self._normals(pts)
+            offset, _ = self.match_edges.search(gray, pts, normals, c.match_half_length_px,
+                                                self.polarity, templates=self.profiles)
+            ok = np.isfinite(offset)
+            if ok.mean() < c.min_valid_fraction:
+                return H0, it, 0.0
+            d = offset[ok]
+            scale = max(1.4826 * np.median(np.abs(d - np.median(d))), 0.3)
+            w = _tukey(d, c.tukey_c * scale)
+            inliers = float(np.sum(w > 0)) / len(offset)
+            step = self._gauss_newton(Hn, ps[ok], normals[ok], d * Td[0, 0], w)
+            Hn = Hn + step
+            Hn = Hn / Hn[2, 2]
+            H0 = np.linalg.inv(Td) @ Hn @ Ts
+            H0 = H0 / H0[2, 2]
+            moved = np.max(np.abs(apply_homography(H0, self.template) - pts))
+            if moved < c.match_tol_px:
+                break
+        return H0, it, inliers
+
+    @staticmethod
+    def _gauss_newton(Hn, ps, normals, target, w):
+        """One weighted Gauss-Newton step of the 8 parameters of ``Hn`` (normalised coords)
+        moving each mapped point ``target`` along its normal."""
+        x, y = ps[:, 0], ps[:, 1]
+        den = Hn[2, 0] * x + Hn[2, 1] * y + 1.0
+        u = (Hn[0, 0] * x + Hn[0, 1] * y + Hn[0, 2]) / den
+        v = (Hn[1, 0] * x + Hn[1, 1] * y + Hn[1, 2]) / den
+        nx, ny = normals[:, 0], normals[:, 1]
+        J = np.column_stack([nx * x, nx * y, nx, ny * x, ny * y, ny,
+                             -(nx * u + ny * v) * x, -(nx * u + ny * v) * y]) / den[:, None]
+        JW = J.T * w
+        A = JW @ J + 1e-9 * np.eye(8)
+        dh = np.linalg.solve(A, JW @ target)
+        step = np.zeros((3, 3))
+        step.flat[:8] = dh
+        return step
+
+    def _reset_state(self, matched):
+        """Set the filter's shape vector to the affine part of the matched contour and keep
+        the perspective remainder."""
+        A, t = bspline.fit_affine(self.centred, matched)
+        t = t - self.centre
+        self.kf.x[:6] = bspline.shape_vector(A, t)
+        self.residual = matched - (self.centred @ A.T + self.centre + t)
+
