@@ -30,10 +30,12 @@ def _parser():
     sub = p.add_subparsers(dest="command", required=True)
 
     demo = sub.add_parser("demo", help="the main job on its default: generate the default "
-                          "scenario, validate it, write a contact sheet, print a summary")
+                          "scenario, score the seed tracker and ECC on it, write the report")
     demo.add_argument("--scenario", default=DEFAULT_SCENARIO)
     demo.add_argument("--frames", type=int, default=DEFAULT_DEMO_FRAMES)
     demo.add_argument("--out", type=Path, help="dataset folder (default datasets/out/NAME)")
+    demo.add_argument("--runs", type=Path, help="root of the run folders (default: a runs/ "
+                      "folder beside the dataset)")
 
     sc = sub.add_parser("score", help="run trackers over datasets and score them")
     sc.add_argument("datasets", type=Path, nargs="*", help="dataset folders")
@@ -163,6 +165,7 @@ def _write_sheet(ds, path):
 
 
 def cmd_demo(args):
+    from vsreplay.reports.html import write_report
     from vsreplay.synth.dataset import dataset_summary, open_dataset
     from vsreplay.synth.scenarios import load_scenario
 
@@ -175,6 +178,12 @@ def cmd_demo(args):
     print(f"dataset: {out} (validated)")
     _print_summary(dataset_summary(ds))
     print(f"contact sheet: {sheet}")
+    runs_root = out.parent / "runs" if args.runs is None else args.runs
+    card, run_dirs = _score_all([out], ["seed", "ecc"], runs_root)
+    _print_scorecard(card)
+    report = runs_root / f"{spec.name}-report.html"
+    write_report(run_dirs, report)
+    print(f"report: {report}")
 
 
 def _score_all(datasets, trackers, out_root):
@@ -238,8 +247,8 @@ def cmd_score(args):
 
 
 def cmd_report(args):
-    from vsreplay.reports.html import write_report
     from vsreplay.replay.scoring import find_runs
+    from vsreplay.reports.html import write_report
 
     runs = find_runs(args.runs)
     write_report(runs, args.out)
@@ -247,8 +256,8 @@ def cmd_report(args):
 
 
 def cmd_gate(args):
-    from vsreplay.reports.gate import load_gate_config, run_gate, write_junit, write_markdown
     from vsreplay.replay.scoring import find_runs
+    from vsreplay.reports.gate import load_gate_config, run_gate, write_junit, write_markdown
 
     config = load_gate_config(args.config)
     result = run_gate(find_runs(args.runs), config, baseline_dir=args.baseline)
@@ -256,13 +265,14 @@ def cmd_gate(args):
         write_junit(result, args.junit)
     if args.markdown:
         write_markdown(result, args.markdown)
-    for check in result.checks:
-        print(("PASS " if check.passed else "FAIL ") + check.message)
-    print("gate: " + ("passed" if result.passed else "FAILED"))
-    return 0 if result.passed else 1
+    from vsreplay.reports.gate import format_text
+
+    print(format_text(result))
+    return result.exit_code
 
 
-_COMMANDS = {"demo": cmd_demo, "score": cmd_score, "report": cmd_report, "gate": cmd_gate, "list": cmd_list, "generate": cmd_generate,
+_COMMANDS = {"demo": cmd_demo, "score": cmd_score, "report": cmd_report, "gate": cmd_gate,
+             "list": cmd_list, "generate": cmd_generate,
              "validate": cmd_validate, "info": cmd_info}
 
 

@@ -12,14 +12,19 @@ anti-aliased steps at 0-70 deg: mean |error| 0.02-0.03 px, largest 0.07 px at
 
 Rule for several candidates on one line: among the local maxima of the gradient
 with the expected polarity and a magnitude above ``threshold``, take the one that
-maximises ``magnitude * exp(-t^2 / (2 sigma^2)) * max(ncc, 0)^2`` -- edge strength,
+maximises ``magnitude * exp(-t^2 / (2 sigma^2)) * max(ncc, 0)^4`` -- edge strength,
 times the prior of the predicted position (``t`` the offset along the normal,
 ``sigma`` the predicted standard deviation of the contour along that normal),
 times the likeness of the intensity profile across the candidate to the target
 edge's own profile recorded at initialisation (normalised cross-correlation over
 ``profile_half_px`` each side, insensitive to gain and offset, so shadows keep it).
 The profile term is what tells the target's edge from a shadow or clutter edge of
-the same polarity running beside it.
+the same polarity running beside it. And where templates are given, the ratio of
+the mean intensities beyond and before the candidate (over ``side_px``) must be
+like the template's: ``exp(-(log r - log r_0)^2 / (2 * ratio_sigma^2))`` multiplies
+the score. The ratio survives multiplicative shading (a shadow over both sides)
+but not a change of what lies beyond the edge -- an occluder sliding over the
+target has the target's interior on one side and itself on the other.
 """
 
 from dataclasses import dataclass
@@ -105,6 +110,28 @@ class EdgeSearch:
         return t, g, inside
 
     profile_half_px: float = 4.0
+    side_px: float = 3.0
+    ratio_sigma: float = 0.25
+
+    def _side_means(self, prof):
+        """Mean intensity (N, M) of the ``side_px`` before and beyond every sample."""
+        w = max(1, round(self.side_px / self.step))
+        c = np.concatenate([np.zeros((prof.shape[0], 1)), np.cumsum(prof, axis=1)], axis=1)
+        M = prof.shape[1]
+        j = np.arange(M)
+        lo_a, lo_b = np.clip(j - w, 0, M), np.clip(j, 0, M)  # [j - w, j)
+        hi_a, hi_b = np.clip(j + 1, 0, M), np.clip(j + 1 + w, 0, M)  # (j, j + w]
+        before = (c[:, lo_b] - c[:, lo_a]) / np.maximum(lo_b - lo_a, 1)
+        beyond = (c[:, hi_b] - c[:, hi_a]) / np.maximum(hi_b - hi_a, 1)
+        return before, beyond
+
+    def log_ratios(self, gray, points, normals):
+        """log(mean beyond / mean before) across the edges at ``points``, shape (N,)."""
+        t = self.offsets(self.side_px + self.step)
+        prof, _ = sample_lines(gray, points, normals, t)
+        before, beyond = self._side_means(prof.astype(np.float64))
+        j = len(t) // 2
+        return np.log((beyond[:, j] + 1.0) / (before[:, j] + 1.0))
 
     def profile_offsets(self):
         """Positions (L,) px of a recorded edge profile, centred on the edge."""
@@ -130,7 +157,7 @@ class EdgeSearch:
         return ncc
 
     def search(self, gray, points, normals, half_length, polarity=None, sigma_prior=None,
-               templates=None):
+               templates=None, log_ratios=None):
         """Find one edge per line.
 
         Parameters
@@ -145,6 +172,8 @@ class EdgeSearch:
             Predicted standard deviation along the normal, px (default: no prior).
         templates : ndarray (N, L), optional
             The edges' own profiles (:meth:`profiles` at initialisation).
+        log_ratios : ndarray (N,), optional
+            The edges' own intensity log-ratios (:meth:`log_ratios` at initialisation).
 
         Returns
         -------
@@ -169,7 +198,11 @@ class EdgeSearch:
             s = np.broadcast_to(np.asarray(sigma_prior, dtype=np.float64), (len(points),))
             score = score * np.exp(-0.5 * (t[None, :] / s[:, None]) ** 2)
         if templates is not None:
-            score = score * np.clip(self._ncc(prof, templates), 0.0, None) ** 2
+            score = score * np.clip(self._ncc(prof, templates), 0.0, None) ** 4
+        if log_ratios is not None:
+            before, beyond = self._side_means(prof.astype(np.float64))
+            lr = np.log((beyond + 1.0) / (before + 1.0))
+            score = score * np.exp(-0.5 * ((lr - log_ratios[:, None]) / self.ratio_sigma) ** 2)
         j = np.argmax(score, axis=1)
         rows = np.arange(len(points))
         found = score[rows, j] > 0

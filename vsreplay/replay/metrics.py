@@ -4,6 +4,8 @@ Metric spec version :data:`METRIC_SPEC_VERSION`; every summary value carries its
 unit in :data:`UNITS`.
 """
 
+import itertools
+
 import numpy as np
 from scipy.spatial import cKDTree
 from scipy.stats import chi2
@@ -86,7 +88,7 @@ def binned_by_occlusion(errors, occluded, failures, bins=OCCLUSION_BINS):
     """Mean error (px) and failure rate per occlusion-fraction bin: list of dicts."""
     e, o, f = (np.asarray(x) for x in (errors, occluded, failures))
     out = []
-    for lo, hi in zip(bins[:-1], bins[1:], strict=True):
+    for lo, hi in itertools.pairwise(bins):
         m = (o >= lo) & (o < hi)
         fin = m & np.isfinite(e)
         out.append({"occluded_from": lo, "occluded_to": min(hi, 1.0), "frames": int(m.sum()),

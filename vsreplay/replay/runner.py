@@ -1,8 +1,10 @@
 """Run a tracker over a dataset frame by frame (the VOT-style re-initialisation protocol).
 
 The tracker is initialised on frame 0 with the true contour. After each step the
-contour error against the truth is checked; above ``fail_px`` the frame counts as
-a failure, the next ``skip`` frames are not processed, and the tracker is
+alignment error against the truth is checked (the mean distance of each visible
+tracked sample to the true position of the same sample: a contour that slides
+along the target's outline fails too); above ``fail_px`` the frame counts as a
+failure, the next ``skip`` frames are not processed, and the tracker is
 initialised again on the following frame with its true contour (as the VOT and MTF
 toolkits do). A tracker that raises is scored as failing on that frame.
 """
@@ -13,7 +15,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vsreplay.replay.api import LOST, apply_homography
-from vsreplay.replay.metrics import contour_to_curve_error
 
 
 @dataclass(frozen=True)
@@ -37,10 +38,10 @@ def _visible_error(contour, truth_uv, flags):
     vis = flags == 0
     if contour is None or not np.all(np.isfinite(contour)) or vis.sum() < 2:
         return np.inf
-    return contour_to_curve_error(contour[vis], truth_uv, flags)
+    return float(np.mean(np.linalg.norm(contour[vis] - truth_uv[vis], axis=1)))
 
 
-def run_tracker(make_tracker, dataset, protocol=Protocol(), progress=None):
+def run_tracker(make_tracker, dataset, protocol=None, progress=None):
     """Replay ``dataset`` through a tracker made by ``make_tracker()``.
 
     Parameters
@@ -60,6 +61,7 @@ def run_tracker(make_tracker, dataset, protocol=Protocol(), progress=None):
     contours : ndarray, shape (T, N, 2), float64
         The tracked contour per frame (NaN where none).
     """
+    protocol = protocol or Protocol()
     uv, flags = dataset.contours()
     T, N = uv.shape[:2]
     contours = np.full((T, N, 2), np.nan)

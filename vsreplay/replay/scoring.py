@@ -150,7 +150,7 @@ def summarize(df, fps):
     processed = int((df["event"] != "skip").sum())
     failures = int(df["failure"].sum())
     s = {
-        "frames": int(len(df)), "scored_frames": int(len(scored)),
+        "frames": len(df), "scored_frames": len(scored),
         "contour_error_mean_px": _mean(err),
         "contour_error_median_px": float(np.nanmedian(err)) if np.isfinite(err).any() else None,
         "contour_error_p95_px": float(np.nanpercentile(err, 95)) if np.isfinite(err).any()
@@ -211,7 +211,7 @@ def _sha256(path):
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def score_dataset(ds, tracker_name, out_dir, protocol=Protocol(), progress=None):
+def score_dataset(ds, tracker_name, out_dir, protocol=None, progress=None):
     """Run and score one tracker on one dataset; writes the run folder atomically.
 
     Returns
@@ -219,6 +219,7 @@ def score_dataset(ds, tracker_name, out_dir, protocol=Protocol(), progress=None)
     dict
         The content of ``run.json``.
     """
+    protocol = protocol or Protocol()
     factory = make_tracker_factory(tracker_name, fps=ds.fps)
     rows, contours = run_tracker(factory, ds, protocol, progress)
     df = frame_table(ds, rows, contours)

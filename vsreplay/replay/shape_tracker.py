@@ -29,6 +29,7 @@ on the prediction and re-acquires as soon as enough edges line up again.
 import time
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from vsreplay.replay import bspline, kalman
@@ -59,9 +60,15 @@ class ShapeTrackerConfig:
     match_iterations: int = 10
     match_half_length_px: float = 4.0
     match_tol_px: float = 0.02
+    match_prior: float = 0.3
     tukey_c: float = 4.685
     min_valid_fraction: float = 0.25
     min_inlier_fraction: float = 0.3
+    coarse_motion: bool = True
+    coarse_scale: float = 0.5
+    coarse_margin_px: float = 40.0
+    coarse_sigma_px: float = 1.5
+    coarse_min_response: float = 0.08
 
 
 def _normalizer(points):
@@ -134,6 +141,7 @@ class ShapeTracker:
         normals = self._normals(self.template)
         self.polarity = self._polarity(gray, self.template, normals)
         self.profiles = self.edges.profiles(gray, self.template, normals)
+        self.log_ratios = self.edges.log_ratios(gray, self.template, normals)
         self.H = np.eye(3)
         self.residual = np.zeros_like(self.template)  # perspective remainder of the contour
         c = self.cfg
@@ -141,6 +149,7 @@ class ShapeTracker:
                      * 2)
         self.kf = kalman.KalmanFilter(np.zeros(12), P0, self.F, self.Q)
         self.lost = False
+        self._prev_gray = gray
 
     def _gray(self, image):
         return to_gray(image).astype(np.float32)
@@ -172,6 +181,9 @@ class ShapeTracker:
         gray = self._gray(image)
         x_prev = self.kf.x[:6].copy()
         self.kf.predict()
+        if self.cfg.coarse_motion:
+            self._coarse_update(gray, x_prev)
+        self._prev_gray = gray
         t1 = time.perf_counter()
         timings["predict_ms"] = 1e3 * (t1 - t0)
         predicted, carried = self._contour(self.kf.x[:6], x_prev)
@@ -234,7 +246,8 @@ class ShapeTracker:
         sigma = np.sqrt(var + c.measurement_sigma_px ** 2)
         half = np.clip(3.0 * sigma, c.min_half_length_px, c.max_half_length_px)
         offset, _ = self.edges.search(gray, predicted, normals, half, self.polarity,
-                                      sigma_prior=sigma, templates=self.profiles)
+                                      sigma_prior=sigma, templates=self.profiles,
+                                      log_ratios=self.log_ratios)
         valid = np.isfinite(offset) & (np.abs(offset) <= 3.0 * sigma)
         # a linear measurement of X: n^T (detected - remainder - r*) = n^T (dr/dX) X,
         # the remainder held at its predicted value
@@ -243,6 +256,31 @@ class ShapeTracker:
         H = np.zeros((len(z), 12))
         H[:, :6] = Hn
         return z, H, valid
+
+    def _coarse_update(self, gray, x_prev):
+        """Image motion of the target's neighbourhood since the last frame, by phase
+        correlation at ``coarse_scale``, as a measurement of the translation (beyond
+        the paper: it keeps erratic hand-held and fast motion inside the search lines)."""
+        c = self.cfg
+        pts, _ = self._contour(x_prev, x_prev)
+        h, w = gray.shape
+        x0, y0 = np.maximum(pts.min(axis=0) - c.coarse_margin_px, 0).astype(int)
+        x1, y1 = np.minimum(pts.max(axis=0) + c.coarse_margin_px, [w, h]).astype(int)
+        if x1 - x0 < 32 or y1 - y0 < 32:
+            return
+        a = cv2.resize(self._prev_gray[y0:y1, x0:x1], None, fx=c.coarse_scale,
+                       fy=c.coarse_scale, interpolation=cv2.INTER_AREA)
+        b = cv2.resize(gray[y0:y1, x0:x1], None, fx=c.coarse_scale, fy=c.coarse_scale,
+                       interpolation=cv2.INTER_AREA)
+        win = cv2.createHanningWindow(a.shape[::-1], cv2.CV_32F)
+        (dx, dy), response = cv2.phaseCorrelate(a, b, win)
+        if response < c.coarse_min_response:
+            return
+        z = x_prev[:2] + np.array([dx, dy]) / c.coarse_scale
+        H = np.zeros((2, 12))
+        H[0, 0] = H[1, 1] = 1.0
+        self.kf.x, self.kf.P, _, _ = kalman.update_information(
+            self.kf.x, self.kf.P, z, H, np.full(2, c.coarse_sigma_px ** 2))
 
     def _robust_update(self, z, H, iterations=3):
         """Kalman update with Tukey IRLS: outlying edges get their variance inflated (to
@@ -269,13 +307,16 @@ class ShapeTracker:
         ps = apply_homography(Ts, self.template)
         Td = _normalizer(apply_homography(H0, self.template))
         Hn = Td @ H0 @ np.linalg.inv(Ts)
+        Hn = Hn / Hn[2, 2]
+        prior = Hn.copy()
         inliers = 0.0
         it = 0
         for it in range(1, c.match_iterations + 1):
             pts = apply_homography(H0, self.template)
             normals = self._normals(pts)
             offset, _ = self.match_edges.search(gray, pts, normals, c.match_half_length_px,
-                                                self.polarity, templates=self.profiles)
+                                                self.polarity, templates=self.profiles,
+                                                log_ratios=self.log_ratios)
             ok = np.isfinite(offset)
             if ok.mean() < c.min_valid_fraction:
                 return H0, it, 0.0
@@ -283,7 +324,8 @@ class ShapeTracker:
             scale = max(1.4826 * np.median(np.abs(d - np.median(d))), 0.3)
             w = _tukey(d, c.tukey_c * scale)
             inliers = float(np.sum(w > 0)) / len(offset)
-            step = self._gauss_newton(Hn, ps[ok], normals[ok], d * Td[0, 0], w)
+            step = self._gauss_newton(Hn, ps[ok], normals[ok], d * Td[0, 0], w,
+                                      prior, c.match_prior)
             Hn = Hn + step
             Hn = Hn / Hn[2, 2]
             H0 = np.linalg.inv(Td) @ Hn @ Ts
@@ -294,9 +336,12 @@ class ShapeTracker:
         return H0, it, inliers
 
     @staticmethod
-    def _gauss_newton(Hn, ps, normals, target, w):
+    def _gauss_newton(Hn, ps, normals, target, w, prior=None, prior_weight=0.0):
         """One weighted Gauss-Newton step of the 8 parameters of ``Hn`` (normalised coords)
-        moving each mapped point ``target`` along its normal."""
+        moving each mapped point ``target`` along its normal, with a weak pull
+        (``prior_weight`` per parameter, against the data's weight of one per sample)
+        towards ``prior``, the filter's estimate: parameters the visible edges leave
+        free (a quadrilateral with one side hidden) stay where the filter put them."""
         x, y = ps[:, 0], ps[:, 1]
         den = Hn[2, 0] * x + Hn[2, 1] * y + 1.0
         u = (Hn[0, 0] * x + Hn[0, 1] * y + Hn[0, 2]) / den
@@ -305,8 +350,11 @@ class ShapeTracker:
         J = np.column_stack([nx * x, nx * y, nx, ny * x, ny * y, ny,
                              -(nx * u + ny * v) * x, -(nx * u + ny * v) * y]) / den[:, None]
         JW = J.T * w
-        A = JW @ J + 1e-9 * np.eye(8)
-        dh = np.linalg.solve(A, JW @ target)
+        A = JW @ J + (prior_weight + 1e-9) * np.eye(8)
+        b = JW @ target
+        if prior is not None and prior_weight > 0:
+            b = b - prior_weight * (Hn - prior).ravel()[:8]
+        dh = np.linalg.solve(A, b)
         step = np.zeros((3, 3))
         step.flat[:8] = dh
         return step

@@ -1,5 +1,4 @@
-"""Reports: HTML scorecards, rerun recordings, trajectory export.
+"""Reports: the self-contained HTML report (:mod:`.html`) and the CI gate (:mod:`.gate`).
 
-Not built yet (issue 3 and later). The contact sheet of a dataset lives in
-:mod:`vsreplay.synth.sheet`.
+The contact sheet of a dataset lives in :mod:`vsreplay.synth.sheet`.
 """

@@ -1,0 +1,120 @@
+"""Metrics against hand values; the runner and the score command end to end."""
+
+import numpy as np
+import pytest
+from helpers import make_dataset
+
+from vsreplay.cli import main
+from vsreplay.replay import metrics
+from vsreplay.replay.api import TrackStep
+from vsreplay.replay.runner import Protocol, run_tracker
+from vsreplay.replay.scoring import frame_table, read_run, score_dataset, summarize
+from vsreplay.synth.dataset import open_dataset
+
+
+def test_contour_to_curve_error_hand_values():
+    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    curve = np.vstack([np.linspace(a, b, 20, endpoint=False)
+                       for a, b in zip(square, np.roll(square, -1, axis=0), strict=True)])
+    pts = np.array([[5.0, -1.0], [11.0, 5.0], [5.0, 5.0], [12.0, 13.0]])
+    # distances: 1, 1, 5 (centre), |(2, 3)| to the corner (10, 10)
+    assert metrics.contour_to_curve_error(pts, curve) == pytest.approx(
+        (1 + 1 + 5 + np.hypot(2, 3)) / 4, abs=1e-12)
+    flags = np.zeros(len(curve), np.uint8)
+    flags[20:40] = 1  # hide the right edge: (11, 5) is now nearest to the corners
+    assert metrics.contour_to_curve_error(pts[1:2], curve, flags) == pytest.approx(
+        np.hypot(1, 5), abs=1e-12)
+
+
+def test_small_metric_functions():
+    assert metrics.corner_errors(np.zeros((4, 2)), [[3, 4], [0, 0], [0, 0], [0, 0]]) == (
+        pytest.approx(2.5), pytest.approx(1.25))
+    p = metrics.precision_curve([0.5, 1.5, 3.0, np.nan])
+    assert p == {1.0: 0.25, 2.0: 0.5, 5.0: 0.75, 15.0: 0.75}
+    # 25 fps = 40 ms period: a 100 ms step makes the next two arrivals (40, 80) drop
+    assert metrics.realtime_drops([100, 10, 10, 10], 25.0) == 2
+    assert metrics.recovery_frames([0, 0.5, 0.5, 0, 0, 0], [0, 9, 9, 5, 1, 0]) == [1]
+    assert metrics.loss_detection([True, True, False, False], [True, False, True, False]) == (
+        0.5, 0.5)
+    from scipy.stats import chi2
+
+    inside = chi2.ppf(0.5, 10)
+    assert metrics.chi2_fraction_inside([inside, 1e6], [10, 10]) == 0.5
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    root = tmp_path_factory.mktemp("score")
+    return open_dataset(make_dataset(root, "book-clean", [
+        "frames=12", "camera.width=320", "camera.height=240", "camera.fx=300.0",
+        "camera.fy=300.0"]))
+
+
+def test_seed_tracker_on_a_clean_book(tiny, tmp_path):
+    run = score_dataset(tiny, "seed", tmp_path / "seed")
+    s = {k: v["value"] for k, v in run["summary"].items()}
+    assert s["failures"] == 0
+    assert s["contour_error_mean_px"] < 0.2  # measured 0.12 px at 320x240 (0.02 at 640x480)
+    assert s["corner_rms_mean_px"] < 0.2
+    assert s["precision_at_2px"] == 1.0
+    assert run["summary"]["contour_error_mean_px"]["unit"] == "px"
+    again, df = read_run(tmp_path / "seed")
+    assert again["summary"] == run["summary"] and len(df) == 12
+    assert set(run["stage_timing_ms"]) >= {"predict_ms", "measure_ms", "update_ms", "match_ms"}
+
+
+class _Diverging:
+    """Reports its init contour once (wrong: the camera moves), then raises."""
+
+    name = "bad"
+
+    def init(self, image, contour_px, camera):
+        self.c, self.k = np.asarray(contour_px, float), 0
+
+    def track(self, image):
+        self.k += 1
+        if self.k == 2:
+            raise FloatingPointError("diverged")
+        return TrackStep(self.c + 25.0, None)
+
+
+def test_diverging_trackers_are_failures_not_crashes(tiny):
+    rows, contours = run_tracker(_Diverging, tiny, Protocol(fail_px=10.0, skip=2))
+    df = frame_table(tiny, rows, contours)
+    assert df["event"].tolist() == ["init", "track", "skip", "skip", "init", "track", "skip",
+                                    "skip", "init", "track", "skip", "skip"]
+    assert df["failure"].tolist() == [e == "track" for e in df["event"]]
+    assert (df["error_raised"] == "").all()  # the 25 px offset fails before the raise
+    s = summarize(df, 25.0)
+    assert s["failures"] == 3
+    assert s["failures_per_100_frames"] == pytest.approx(100 * 3 / 6)
+
+
+def test_a_tracker_that_raises_is_a_failure(tiny):
+    class Raising(_Diverging):
+        def track(self, image):
+            raise FloatingPointError("diverged")
+
+    rows, _ = run_tracker(Raising, tiny, Protocol(skip=0))
+    assert [r["failure"] for r in rows[1:3]] == [True, False]  # frame 2 is an init
+    assert rows[1]["error_raised"] == "FloatingPointError: diverged"
+
+
+def test_score_cli_bad_inputs(tiny, tmp_path, capsys):
+    assert main(["score", str(tiny.path), "--tracker", "nope", "--out", str(tmp_path)]) == 2
+    assert "--tracker 'nope': no such tracker; known: seed, " in capsys.readouterr().err
+    init = tmp_path / "init.txt"
+    init.write_text("1 2\n3 4\n5 6\n")
+    rc = main(["score", "--images", str(tiny.path), "--init", str(init)])
+    assert rc == 2 and "expected at least 4 contour points, found 3" in capsys.readouterr().err
+    init.write_text("1 2\n3 x\n5 6\n7 8\n")
+    rc = main(["score", "--images", str(tiny.path), "--init", str(init)])
+    assert rc == 2 and "init.txt:2: expected two numbers 'u v'" in capsys.readouterr().err
+
+
+def test_score_cli_rejects_a_dataset_that_fails_validation(book_copy, tmp_path, capsys):
+    p = book_copy / "frames/000001.png"
+    p.write_bytes(p.read_bytes()[:500])
+    rc = main(["score", str(book_copy), "--out", str(tmp_path / "runs")])
+    assert rc == 2 and "frames/000001.png (frame 1): truncated" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()

@@ -1,0 +1,180 @@
+"""The seed tracker's parts against independent references."""
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_lyapunov
+
+from vsreplay.replay import bspline, kalman
+from vsreplay.replay.api import apply_homography
+from vsreplay.replay.edges import EdgeSearch
+from vsreplay.replay.shape_tracker import ShapeTracker, ShapeTrackerConfig, homography_from_points
+
+# --------------------------------------------------------------------------- B-splines
+
+
+def test_basis_is_a_partition_of_unity_and_derivative_sums_to_zero():
+    s = np.linspace(0, 12, 997)
+    B = bspline.basis_matrix(12, s)
+    dB = bspline.basis_matrix(12, s, derivative=1)
+    np.testing.assert_allclose(B.sum(axis=1), 1.0, atol=1e-14)
+    np.testing.assert_allclose(dB.sum(axis=1), 0.0, atol=1e-12)
+    assert B.min() >= -1e-15  # non-negative
+
+
+def test_rectangle_is_reproduced_exactly_with_tripled_corners():
+    corners = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [0.0, 2.0]])
+    Q = np.repeat(corners, 3, axis=0)  # a cubic B-spline is straight between triple points
+    curve = bspline.ClosedBSpline(12, 600).points(Q)
+    on_edge = np.minimum.reduce([np.abs(curve[:, 1]), np.abs(curve[:, 1] - 2.0),
+                                 np.abs(curve[:, 0]), np.abs(curve[:, 0] - 4.0)])
+    assert on_edge.max() < 1e-12
+    for c in corners:  # and passes through every corner
+        assert np.min(np.linalg.norm(curve - c, axis=1)) < 1e-12
+
+
+@pytest.mark.parametrize("n_control, bound", [(8, 2e-3), (16, 1.2e-4), (32, 8e-6)])
+def test_circle_fit_converges_at_fourth_order(n_control, bound):
+    a = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+    circle = np.column_stack([np.cos(a), np.sin(a)]) * 100.0
+    sp = bspline.ClosedBSpline(n_control, 2000)
+    Q = sp.fit(circle)
+    r = np.linalg.norm(sp.points(Q), axis=1)
+    assert np.max(np.abs(r - 100.0)) / 100.0 < bound  # ~h^4: x16 per halving
+
+
+def test_shape_space_is_the_affine_map_of_the_template():
+    rng = np.random.default_rng(0)
+    Qs = rng.normal(size=(10, 2)) * 50
+    X = np.array([3.0, -2.0, 0.1, -0.05, 0.02, 0.03])
+    Q = (bspline.shape_matrix(Qs) @ X).reshape(2, -1).T + Qs  # Q = W X + Q*
+    A, t = bspline.affine_of(X)
+    np.testing.assert_allclose(Q, Qs @ A.T + t, atol=1e-12)
+    np.testing.assert_allclose(bspline.shape_vector(A, t), X, atol=1e-15)
+
+
+# --------------------------------------------------------------------------- Kalman
+
+
+def test_ar2_stationary_variance_is_one():
+    F, Q = kalman.ar2_model([(1, 2.0, 3.0, 1.0)], 0.04)
+    P = solve_discrete_lyapunov(F, Q)
+    assert P[0, 0] == pytest.approx(1.0, rel=1e-9)
+    a0, a1, _ = kalman.ar2_coefficients(2.0, 3.0, 0.04)
+    assert a0 == pytest.approx(2 * np.exp(-0.08) * np.cos(0.12))
+    assert a1 == pytest.approx(-np.exp(-0.16))
+    assert np.all(np.abs(np.linalg.eigvals(F)) < 1)  # the corrected indices are stable
+
+
+def test_pure_functions_and_stateful_wrapper_agree():
+    rng = np.random.default_rng(1)
+    F, Q = kalman.ar2_model([(2, 1.0, 0.0, 100.0), (4, 1.0, 0.5, 0.3)], 0.04)
+    x0, P0 = rng.normal(size=12), np.diag(rng.uniform(0.5, 2.0, 12))
+    kf = kalman.KalmanFilter(x0.copy(), P0.copy(), F, Q)
+    x, P = x0.copy(), P0.copy()
+    for _ in range(5):
+        H = rng.normal(size=(30, 12))
+        z = rng.normal(size=30)
+        r = rng.uniform(0.5, 2.0, 30)
+        x, P = kalman.predict(x, P, F, Q)
+        x, P, _, nis = kalman.update(x, P, z, H, r)
+        kf.predict()
+        kf.update(z, H, r)  # information form inside
+        np.testing.assert_allclose(kf.x, x, atol=1e-12, rtol=0)
+        np.testing.assert_allclose(kf.P, P, atol=1e-12, rtol=0)
+        assert kf.nis == pytest.approx(nis, rel=1e-10)
+
+
+# --------------------------------------------------------------------------- edges
+
+
+def _step_image(angle_deg, centre=(100.3, 100.0), ss=16, size=200):
+    yy, xx = np.mgrid[0:size * ss, 0:size * ss]
+    u, v = (xx + 0.5) / ss - 0.5, (yy + 0.5) / ss - 0.5
+    n = np.array([np.cos(np.deg2rad(angle_deg)), np.sin(np.deg2rad(angle_deg))])
+    inside = (u - centre[0]) * n[0] + (v - centre[1]) * n[1] < 0
+    img = (60.0 + 120.0 * inside).reshape(size, ss, size, ss).mean(axis=(1, 3))
+    return img.astype(np.float32), n, np.asarray(centre)
+
+
+@pytest.mark.parametrize("angle", [0.0, 20.0, 45.0, 70.0])
+def test_edge_search_finds_a_step_edge(angle):
+    img, n, c = _step_image(angle)
+    rng = np.random.default_rng(2)
+    along = rng.uniform(-60, 60, 200)
+    off = rng.uniform(-3, 3, 200)
+    pts = c + along[:, None] * np.array([-n[1], n[0]]) + off[:, None] * n
+    found, strength = EdgeSearch().search(img, pts, np.tile(n, (200, 1)), 6.0,
+                                          polarity=-np.ones(200))
+    err = found + off
+    # measured: mean |error| 0.017-0.032 px, largest 0.072 px (45 deg)
+    assert np.mean(np.abs(err)) < 0.05
+    assert np.max(np.abs(err)) < 0.1
+    assert strength.mean() == pytest.approx(120.0, rel=0.1)  # the kernel is step-normalised
+
+
+def test_edge_search_prefers_the_profile_it_was_shown():
+    # two parallel edges of the same polarity: the recorded profile picks the right one
+    img = np.full((60, 120), 200.0, np.float32)
+    img[:, 40:43] = 0.0    # edge A at u = 39.5: bright -> black, a 3 px line (strong)
+    img[:, 80:] = 120.0    # edge B at u = 79.5: bright -> gray, gray beyond (weaker)
+    es = EdgeSearch(threshold=5.0)
+    n = np.tile([1.0, 0.0], (10, 1))
+    ref = es.profiles(img, np.column_stack([np.full(10, 79.5), np.arange(20, 30.0)]), n)
+    pts = np.column_stack([np.full(10, 60.0), np.arange(20, 30.0)])
+    plain, _ = es.search(img, pts, n, 25.0, polarity=-np.ones(10))
+    chosen, _ = es.search(img, pts, n, 25.0, polarity=-np.ones(10), templates=ref)
+    np.testing.assert_allclose(chosen, 19.5, atol=0.05)  # edge B, 19.5 px from u = 60
+    np.testing.assert_allclose(plain, -20.5, atol=0.6)  # without it: the stronger edge A
+
+
+# --------------------------------------------------------------------------- matching
+
+
+def _ray_polygon_offsets(points, normals, polygon):
+    """Signed distance along each normal to the first crossing of a closed polygon."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    out = np.full(len(points), np.nan)
+    for i, (p, n) in enumerate(zip(points, normals, strict=True)):
+        d = b - a
+        den = n[0] * d[:, 1] - n[1] * d[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = ((a[:, 0] - p[0]) * d[:, 1] - (a[:, 1] - p[1]) * d[:, 0]) / den
+            s = ((a[:, 0] - p[0]) * n[1] - (a[:, 1] - p[1]) * n[0]) / den
+        ok = (s >= 0) & (s <= 1) & np.isfinite(t)
+        if ok.any():
+            out[i] = t[ok][np.argmin(np.abs(t[ok]))]
+    return out
+
+
+def test_perspective_matching_recovers_a_known_homography_from_exact_normal_measurements():
+    a = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    r = 60 + 15 * np.cos(3 * a)
+    template = np.column_stack([160 + r * np.cos(a), 120 + r * np.sin(a)])
+    H_true = np.array([[1.05, 0.08, 6.0], [-0.04, 0.97, -4.0], [2e-4, -1.5e-4, 1.0]])
+    truth = apply_homography(H_true, template)
+    tr = ShapeTracker(ShapeTrackerConfig(match_prior=0.0))  # the solver alone, no pull
+    tr.init(np.zeros((240, 320), np.uint8), template)
+    tr.polarity = np.ones(len(tr.template))
+    tr.profiles = None
+
+    class Exact:  # measurements: the exact distance along each normal to the true curve
+        @staticmethod
+        def search(gray, pts, normals, half, polarity=None, sigma_prior=None, templates=None,
+                   log_ratios=None):
+            return _ray_polygon_offsets(pts, normals, truth), np.ones(len(pts))
+
+    tr.match_edges = Exact()
+    H0 = np.array([[1.0, 0.0, 3.0], [0.0, 1.0, -2.0], [0.0, 0.0, 1.0]])
+    H, iterations, inliers = tr._match(np.zeros((240, 320), np.float32), H0)
+    err = np.abs(apply_homography(H, template) - truth).max()
+    assert err < 0.05  # px: limited by the polygonal truth (400 vertices), not the solver
+    assert iterations <= 10 and inliers > 0.95
+    np.testing.assert_allclose(H, H_true, atol=2e-3 * np.abs(H_true).max())
+
+
+def test_dlt_homography_from_points_is_exact():
+    rng = np.random.default_rng(3)
+    src = rng.uniform(0, 300, (30, 2))
+    H_true = np.array([[0.9, 0.1, 12.0], [-0.05, 1.1, -8.0], [1e-4, 2e-4, 1.0]])
+    H = homography_from_points(src, apply_homography(H_true, src))
+    np.testing.assert_allclose(H, H_true, atol=1e-9)

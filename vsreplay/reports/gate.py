@@ -1,0 +1,514 @@
+"""Regression gate: check run summaries against thresholds from a TOML file.
+
+A gate configuration::
+
+    [metrics.contour_error_mean_px]
+    max = 0.5            # absolute: value <= 0.5
+    [metrics.failures_per_100_frames]
+    max = 0.0
+    [metrics."precision_at_2px"]
+    min = 0.99           # value >= 0.99
+    [metrics.time_median_ms]
+    max_relative = 1.5   # value <= 1.5 x the baseline run's value
+
+Every metric is a summary metric of :data:`vsreplay.replay.metrics.UNITS`; the keys
+are ``max``, ``min``, ``max_relative`` and ``min_relative`` (numbers). A metric whose
+value is missing or None (not computable on that run) fails its checks. Results are
+written as Markdown (:func:`write_markdown`) or JUnit XML (:func:`write_junit`, one
+testcase per check). The CLI maps a passed gate to exit status 0, a failed one to 1
+and bad input (an :class:`~vsreplay.errors.InputError`) to 2.
+"""
+
+import math
+import os
+import re
+import tomllib
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from vsreplay.errors import InputError
+from vsreplay.replay import metrics
+from vsreplay.replay.scoring import read_run
+
+__all__ = ["KINDS", "Check", "GateConfig", "GateResult", "Threshold", "format_text",
+           "junit_tree", "load_gate_config", "markdown", "parse_gate_config", "run_gate",
+           "write_junit", "write_markdown"]
+
+#: Threshold kinds: name -> (comparison, relative to the baseline).
+KINDS = {"max": ("<=", False), "min": (">=", False),
+         "max_relative": ("<=", True), "min_relative": (">=", True)}
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """One threshold of the configuration: ``metric`` ``kind`` ``limit``."""
+
+    metric: str
+    kind: str
+    limit: float
+
+    @property
+    def relative(self):
+        return KINDS[self.kind][1]
+
+    @property
+    def op(self):
+        return KINDS[self.kind][0]
+
+
+@dataclass(frozen=True)
+class GateConfig:
+    """A loaded gate configuration: its file and its thresholds in file order."""
+
+    path: Path | None
+    thresholds: tuple[Threshold, ...]
+
+    @property
+    def needs_baseline(self):
+        return any(t.relative for t in self.thresholds)
+
+
+@dataclass(frozen=True)
+class Check:
+    """The outcome of one threshold on one run.
+
+    Attributes
+    ----------
+    metric, kind : str
+    limit : float
+        The number in the configuration (a factor for a relative kind).
+    threshold : float or None
+        The bound the value was compared with (``limit`` x the baseline's value for a
+        relative kind; None when the baseline has no value).
+    value : float or None
+        The run's value (None when missing or not computable).
+    unit : str
+    passed : bool
+    message : str
+        One line saying what was compared and the outcome.
+    run : str
+        The run folder; ``tracker`` and ``dataset`` (scenario) name it.
+    baseline_value : float or None
+    """
+
+    metric: str
+    kind: str
+    limit: float
+    threshold: float | None
+    value: float | None
+    unit: str
+    passed: bool
+    message: str
+    run: str
+    tracker: str
+    dataset: str
+    baseline: str | None = None
+    baseline_value: float | None = None
+
+    @property
+    def name(self):
+        """The check's name: ``metric kind limit`` (e.g. ``time_median_ms max_relative 1.5``)."""
+        return f"{self.metric} {self.kind} {_num(self.limit)}"
+
+    @property
+    def threshold_text(self):
+        """The requirement, e.g. ``<= 0.5`` or ``<= 5.85 (1.5 x baseline)``."""
+        op, relative = KINDS[self.kind]
+        op = _SHOWN[op][0]
+        if not relative:
+            return f"{op} {_num(self.threshold)}"
+        if self.threshold is None:
+            return f"{op} {_num(self.limit)} x baseline (no value)"
+        return f"{op} {_num(self.threshold)} ({_num(self.limit)} x baseline)"
+
+
+@dataclass(frozen=True)
+class GateResult:
+    """All checks of a gate; ``passed`` when every check passed."""
+
+    checks: tuple[Check, ...]
+    config: Path | None = None
+    runs: tuple[str, ...] = field(default=())
+
+    @property
+    def passed(self):
+        return all(c.passed for c in self.checks)
+
+    @property
+    def failed(self):
+        return tuple(c for c in self.checks if not c.passed)
+
+    @property
+    def exit_code(self):
+        """The CLI's exit status: 0 passed, 1 failed."""
+        return 0 if self.passed else 1
+
+
+# --------------------------------------------------------------------------- config
+
+
+def _is_number(x):
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def load_gate_config(path):
+    """Read a gate configuration TOML file.
+
+    Returns
+    -------
+    GateConfig
+
+    Raises
+    ------
+    InputError
+        Naming the file and the field: unreadable or invalid TOML, a key other than
+        ``[metrics]`` at the top, an unknown metric, an unknown threshold key, a value
+        that is not a finite number, a negative relative factor, ``min`` above ``max``,
+        no threshold at all.
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except OSError as e:
+        raise InputError(f"{path}: cannot read the gate configuration: "
+                         f"{e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: expected a UTF-8 TOML file, found undecodable bytes "
+                         f"at byte {e.start}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{path}: not valid TOML: {e}") from None
+    return parse_gate_config(data, path)
+
+
+def parse_gate_config(data, path=None):
+    """Check an already parsed configuration (a dict); see :func:`load_gate_config`."""
+    where = str(path) if path is not None else "gate configuration"
+    extra = sorted(set(data) - {"metrics"})
+    if extra:
+        raise InputError(f"{where}: unknown top-level field {extra[0]!r}; expected only "
+                         f"[metrics.NAME] tables")
+    table = data.get("metrics")
+    if table is None:
+        raise InputError(f"{where}: field 'metrics' missing; expected [metrics.NAME] tables "
+                         f"with max, min, max_relative or min_relative")
+    if not isinstance(table, dict):
+        raise InputError(f"{where}: field 'metrics': expected a table, found "
+                         f"{_type(table)}")
+    thresholds = []
+    for metric, spec in table.items():
+        field_ = f"metrics.{_key(metric)}"
+        if metric not in metrics.UNITS:
+            near = _closest(metric, metrics.UNITS)
+            hint = f"; did you mean {near!r}?" if near else ""
+            raise InputError(f"{where}: field '{field_}': unknown metric {metric!r}{hint} "
+                             f"(known: {', '.join(metrics.UNITS)})")
+        if not isinstance(spec, dict):
+            raise InputError(f"{where}: field '{field_}': expected a table of thresholds "
+                             f"(max, min, max_relative, min_relative), found {_type(spec)}")
+        if not spec:
+            raise InputError(f"{where}: field '{field_}': expected at least one of "
+                             f"{', '.join(KINDS)}, found an empty table")
+        for kind, limit in spec.items():
+            f = f"{field_}.{_key(kind)}"
+            if kind not in KINDS:
+                raise InputError(f"{where}: field '{f}': unknown key {kind!r}; expected "
+                                 f"one of {', '.join(KINDS)}")
+            if not _is_number(limit) or not math.isfinite(limit):
+                raise InputError(f"{where}: field '{f}': expected a finite number, found "
+                                 f"{_type(limit)} {limit!r}")
+            if KINDS[kind][1] and limit < 0:
+                raise InputError(f"{where}: field '{f}': expected a factor >= 0 (of the "
+                                 f"baseline's value), found {limit!r}")
+            thresholds.append(Threshold(metric, kind, float(limit)))
+        if "min" in spec and "max" in spec and spec["min"] > spec["max"]:
+            raise InputError(f"{where}: field '{field_}': min {spec['min']!r} is above max "
+                             f"{spec['max']!r}; no value can pass")
+    if not thresholds:
+        raise InputError(f"{where}: field 'metrics': expected at least one "
+                         f"[metrics.NAME] table, found none")
+    return GateConfig(path if path is None else Path(path), tuple(thresholds))
+
+
+def _key(k):
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else '"' + k.replace('"', '\\"') + '"'
+
+
+def _type(x):
+    return {bool: "a boolean", str: "a string", int: "an integer", float: "a number",
+            list: "an array", dict: "a table"}.get(type(x), type(x).__name__)
+
+
+def _closest(name, names):
+    import difflib
+
+    m = difflib.get_close_matches(name, list(names), n=1, cutoff=0.6)
+    return m[0] if m else None
+
+
+# --------------------------------------------------------------------------- gate
+
+
+def _num(x):
+    return "None" if x is None else f"{x:.6g}"
+
+
+def _nums(value, bound):
+    """Both numbers with 6 significant digits, or as many as tell them apart."""
+    for digits in (6, 9, 12, 17):
+        a, b = f"{value:.{digits}g}", f"{bound:.{digits}g}"
+        if a != b or value == bound:
+            return a, b
+    return a, b
+
+
+def _summary_value(run, path, metric):
+    summary = run.get("summary")
+    if not isinstance(summary, dict):
+        raise InputError(f"{path / 'run.json'}: field 'summary': expected an object, found "
+                         f"{_type(summary)}")
+    entry = summary.get(metric)
+    if entry is None:
+        return None, metrics.UNITS.get(metric, ""), "missing from the run's summary"
+    if not isinstance(entry, dict) or "value" not in entry:
+        raise InputError(f"{path / 'run.json'}: field 'summary.{metric}': expected an "
+                         f"object with 'value' and 'unit', found {entry!r}")
+    v = entry["value"]
+    unit = entry.get("unit") or metrics.UNITS.get(metric, "")
+    if v is None:
+        return None, unit, "None (not computable on this run)"
+    if not _is_number(v):
+        raise InputError(f"{path / 'run.json'}: field 'summary.{metric}.value': expected a "
+                         f"number or null, found {_type(v)} {v!r}")
+    if not math.isfinite(v):
+        return None, unit, f"{v} (not a finite number)"
+    return float(v), unit, None
+
+
+def _names(run):
+    t = run.get("tracker")
+    d = run.get("dataset")
+    tracker = str(t.get("name", "?")) if isinstance(t, dict) else "?"
+    dataset = str(d.get("scenario", "?")) if isinstance(d, dict) else "?"
+    return tracker, dataset
+
+
+_SHOWN = {"<=": ("≤", ">"), ">=": ("≥", "<")}  # (passed, failed)
+
+
+def _with_unit(unit):
+    """``(after the value, after the bound)``: "px" after both, "per 100 frames" once."""
+    if not unit or unit == "1":
+        return "", ""
+    return ("", f" {unit}") if " " in unit else (f" {unit}", f" {unit}")
+
+
+def _check(th, run, path, baseline):
+    value, unit, why = _summary_value(run, path, th.metric)
+    tracker, dataset = _names(run)
+    uv, ub = _with_unit(unit)
+    common = {"metric": th.metric, "kind": th.kind, "limit": th.limit, "unit": unit,
+              "run": str(path), "tracker": tracker, "dataset": dataset}
+    bound, base_value, base_path = th.limit, None, None
+    if th.relative:
+        base_run, base_path = baseline
+        base_value, _, base_why = _summary_value(base_run, Path(base_path), th.metric)
+        common.update(baseline=str(base_path))
+        if base_value is None:
+            return Check(**common, threshold=None, value=value, passed=False,
+                         message=f"{th.metric}: the baseline {base_path} has no value "
+                                 f"({base_why}); {th.kind} {_num(th.limit)} needs one: FAIL")
+        common.update(baseline_value=base_value)
+        bound = th.limit * base_value
+        how = f" ({_num(th.limit)} x baseline {_num(base_value)})"
+    else:
+        how = f" ({th.kind})"
+    ok_op, bad_op = _SHOWN[th.op]
+    if value is None:
+        return Check(**common, threshold=bound, value=None, passed=False,
+                     message=f"{th.metric} is {why}; required {ok_op} {_num(bound)}{ub}{how}"
+                             f": FAIL")
+    passed = value <= bound if th.op == "<=" else value >= bound
+    v, b = _nums(value, bound)
+    return Check(**common, threshold=bound, value=value, passed=passed,
+                 message=f"{th.metric} = {v}{uv} {ok_op if passed else bad_op} "
+                         f"{b}{ub}{how}: {'pass' if passed else 'FAIL'}")
+
+
+def run_gate(run_dir, config, baseline_dir=None):
+    """Check one or several run folders against a gate configuration.
+
+    Parameters
+    ----------
+    run_dir : path or sequence of paths
+        Run folders written by :func:`vsreplay.replay.scoring.score_dataset`; every
+        threshold is checked on each.
+    config : GateConfig or path
+        A configuration (a path is read with :func:`load_gate_config`).
+    baseline_dir : path or sequence of paths, optional
+        The run folder the relative thresholds compare with: one for all runs, or one
+        per run (same order as ``run_dir``).
+
+    Returns
+    -------
+    GateResult
+        Checks in order run, then threshold (file order).
+
+    Raises
+    ------
+    InputError
+        A folder that is not a run folder, a malformed summary, a relative threshold
+        without a baseline, a baseline count that matches neither 1 nor the runs.
+    """
+    if not isinstance(config, GateConfig):
+        config = load_gate_config(config)
+    runs = [run_dir] if isinstance(run_dir, str | os.PathLike) else list(run_dir)
+    if not runs:
+        raise InputError("gate: no run folder given; expected one or more run folders")
+    if baseline_dir is None:
+        bases = []
+    elif isinstance(baseline_dir, str | os.PathLike):
+        bases = [baseline_dir]
+    else:
+        bases = list(baseline_dir)
+    if config.needs_baseline and not bases:
+        rel = next(t for t in config.thresholds if t.relative)
+        raise InputError(f"{config.path or 'gate configuration'}: field "
+                         f"'metrics.{_key(rel.metric)}.{rel.kind}' is relative to a "
+                         f"baseline run; expected --baseline RUN_DIR, found none")
+    if len(bases) not in (0, 1, len(runs)):
+        raise InputError(f"--baseline: expected one baseline run folder or one per run "
+                         f"({len(runs)}), found {len(bases)}")
+    loaded_bases = [(read_run(Path(b))[0], Path(b)) for b in bases]
+    checks = []
+    for i, rd in enumerate(runs):
+        path = Path(rd)
+        run, _ = read_run(path)
+        if not isinstance(run, dict):
+            raise InputError(f"{path / 'run.json'}: expected a JSON object, found "
+                             f"{_type(run)}")
+        base = None
+        if loaded_bases:
+            base = loaded_bases[0] if len(loaded_bases) == 1 else loaded_bases[i]
+        for th in config.thresholds:
+            checks.append(_check(th, run, path, base))
+    return GateResult(tuple(checks), config.path, tuple(str(r) for r in runs))
+
+
+# --------------------------------------------------------------------------- output
+
+
+def format_text(result):
+    """Plain text for a terminal: one line per check and a verdict line."""
+    lines = []
+    for c in result.checks:
+        mark = "PASS" if c.passed else "FAIL"
+        lines.append(f"{mark}  {c.tracker} on {c.dataset} ({c.run}): {c.message}")
+    n, f = len(result.checks), len(result.failed)
+    lines.append(f"gate {'passed' if result.passed else 'FAILED'}: {n - f} of {n} checks "
+                 f"passed" + (f", {f} failed" if f else ""))
+    return "\n".join(lines)
+
+
+_MD_SPECIAL = re.compile(r"([\\`*_\[\]|#<>!~])")
+
+
+def _md(text):
+    """Text from the input (names, paths) for a Markdown table cell: one line, every
+    Markdown special backslash-escaped, ``&`` as an entity."""
+    text = " ".join(str(text).split()).replace("&", "&amp;")
+    return _MD_SPECIAL.sub(r"\\\1", text)
+
+
+def _md_code(text):
+    """A code span in a table cell (a pipe still needs its backslash in a table)."""
+    text = " ".join(str(text).split()).replace("`", "'").replace("|", "\\|")
+    return f"`{text}`"
+
+
+def markdown(result):
+    """The gate result as Markdown (a verdict and a table of the checks)."""
+    n, f = len(result.checks), len(result.failed)
+    verdict = "PASSED" if result.passed else "FAILED"
+    out = [f"# Gate {verdict}", "",
+           f"{n - f} of {n} checks passed" + (f", **{f} failed**" if f else "") + ".", ""]
+    if result.config is not None:
+        out += [f"Configuration: {_md_code(result.config)}", ""]
+    out += ["| result | tracker | dataset | metric | value | unit | threshold | check |",
+            "|---|---|---|---|---:|---|---:|---|"]
+    for c in result.checks:
+        res = "pass" if c.passed else "**FAIL**"
+        out.append(f"| {res} | {_md(c.tracker)} | {_md(c.dataset)} | {_md_code(c.metric)} | "
+                   f"{_num(c.value) if c.value is not None else '—'} | {_md(c.unit)} | "
+                   f"{_md(c.threshold_text)} | {_md(c.message)} |")
+    out += ["", "Runs:", ""] + [f"- {_md_code(r)}" for r in result.runs]
+    return "\n".join(out) + "\n"
+
+
+def write_markdown(result, path):
+    """Write :func:`markdown` of ``result`` to ``path``; returns the path."""
+    return _write(Path(path), markdown(result))
+
+
+# XML 1.0 forbids most control characters even escaped: replace them.
+_XML_BAD = re.compile("[^\t\n\r\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+
+
+def _x(text):
+    return _XML_BAD.sub("\ufffd", str(text))
+
+
+def junit_tree(result):
+    """The gate result as a JUnit XML tree: one testsuite per run, one testcase per
+    check, a ``<failure>`` in each failed one."""
+    root = ET.Element("testsuites", name="vsreplay gate", tests=str(len(result.checks)),
+                      failures=str(len(result.failed)), errors="0")
+    for run in result.runs or sorted({c.run for c in result.checks}):
+        checks = [c for c in result.checks if c.run == run]
+        first = checks[0] if checks else None
+        name = f"{first.tracker} on {first.dataset}" if first else run
+        suite = ET.SubElement(root, "testsuite", name=_x(f"gate: {name}"),
+                              tests=str(len(checks)),
+                              failures=str(sum(not c.passed for c in checks)),
+                              errors="0", skipped="0", time="0")
+        props = ET.SubElement(suite, "properties")
+        ET.SubElement(props, "property", name="run", value=_x(run))
+        if result.config is not None:
+            ET.SubElement(props, "property", name="config", value=_x(result.config))
+        for c in checks:
+            case = ET.SubElement(suite, "testcase", name=_x(c.name),
+                                 classname=_x(f"vsreplay.gate.{c.tracker}.{c.dataset}"),
+                                 time="0")
+            if not c.passed:
+                fail = ET.SubElement(case, "failure", message=_x(c.message),
+                                     type="threshold")
+                value = "None" if c.value is None else f"{_num(c.value)} {c.unit}".strip()
+                fail.text = _x(f"run: {c.run}\nmetric: {c.metric}\nvalue: {value}\n"
+                               f"threshold: {c.threshold_text} {c.unit}".rstrip()
+                               + (f"\nbaseline: {c.baseline}" if c.baseline else ""))
+            else:
+                out = ET.SubElement(case, "system-out")
+                out.text = _x(c.message)
+    ET.indent(root)
+    return ET.ElementTree(root)
+
+
+def write_junit(result, path):
+    """Write the JUnit XML of ``result`` (see :func:`junit_tree`); returns the path."""
+    path = Path(path)
+    buf = ET.tostring(junit_tree(result).getroot(), encoding="unicode", xml_declaration=False)
+    return _write(path, '<?xml version="1.0" encoding="UTF-8"?>\n' + buf + "\n")
+
+
+def _write(path, text):
+    tmp = path.parent / f".{path.name}.partial-{os.getpid()}"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise InputError(f"{path}: cannot write: {e.strerror or e}") from None
+    return path
