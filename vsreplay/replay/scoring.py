@@ -23,6 +23,7 @@ from vsreplay.errors import InputError
 from vsreplay.replay import metrics
 from vsreplay.replay.features import decompose_homography, normalized_area, normalized_features
 from vsreplay.replay.runner import Protocol, homography_to_truth, mapped, run_tracker
+from vsreplay.textio import numeric_lines
 
 
 def tracker_names():
@@ -338,22 +339,7 @@ def write_scorecard(root, run_dirs):
 def read_init_contour(path):
     """An initial contour file: one ``u v`` line (px) per point, >= 4 points."""
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: cannot read the initial contour: {e}") from None
-    pts = []
-    for i, line in enumerate(lines, start=1):
-        body = line.split("#", 1)[0].replace(",", " ").strip()
-        if not body:
-            continue
-        try:
-            u, v = (float(x) for x in body.split())
-        except ValueError:
-            raise InputError(f"{path}:{i}: expected two numbers 'u v', found {body!r}") from None
-        if not (np.isfinite(u) and np.isfinite(v)):
-            raise InputError(f"{path}:{i}: expected finite numbers, found {body!r}")
-        pts.append((u, v))
+    pts = [v for _, v in numeric_lines(path, "the initial contour", 2, "u v")]
     if len(pts) < 4:
         raise InputError(f"{path}: expected at least 4 contour points, found {len(pts)}")
     return np.asarray(pts)

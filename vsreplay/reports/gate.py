@@ -30,6 +30,7 @@ from pathlib import Path
 from vsreplay.errors import InputError
 from vsreplay.replay import metrics
 from vsreplay.replay.scoring import read_run
+from vsreplay.textio import write_text_atomic
 
 __all__ = ["KINDS", "Check", "GateConfig", "GateResult", "Threshold", "format_text",
            "junit_tree", "load_gate_config", "markdown", "parse_gate_config", "run_gate",
@@ -503,12 +504,4 @@ def write_junit(result, path):
 
 
 def _write(path, text):
-    tmp = path.parent / f".{path.name}.partial-{os.getpid()}"
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    except OSError as e:
-        tmp.unlink(missing_ok=True)
-        raise InputError(f"{path}: cannot write: {e.strerror or e}") from None
-    return path
+    return write_text_atomic(path, text, "gate result")

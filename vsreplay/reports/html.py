@@ -41,6 +41,7 @@ from vsreplay.errors import InputError, VsreplayError
 from vsreplay.replay import metrics
 from vsreplay.replay.scoring import read_run
 from vsreplay.synth.truth import OCCLUDED, OUTSIDE
+from vsreplay.textio import write_text_atomic
 
 __all__ = ["SCORECARD", "build_report", "format_metric", "write_report"]
 
@@ -752,14 +753,4 @@ def write_report(run_dirs, out_html, title=None):
         A folder that is not a run folder, a run.json missing a field, an unwritable
         ``out_html``.
     """
-    out = Path(out_html)
-    html = build_report(run_dirs, title)
-    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(html, encoding="utf-8")
-        tmp.replace(out)
-    except OSError as e:
-        tmp.unlink(missing_ok=True)
-        raise InputError(f"{out}: cannot write the report: {e.strerror or e}") from None
-    return out
+    return write_text_atomic(Path(out_html), build_report(run_dirs, title), "report")

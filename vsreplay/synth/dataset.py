@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 
 from vsreplay.errors import DatasetError, InputError
+from vsreplay.textio import numeric_lines
 
 FORMAT = "vsreplay-dataset"
 FORMAT_VERSION = 1
@@ -521,23 +522,7 @@ def read_corner_file(path, n_frames=None):
         Naming the file and line, or a count that differs from ``n_frames``.
     """
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: cannot read corner file: {e}") from None
-    rows = []
-    for i, line in enumerate(lines, start=1):
-        body = line.split("#", 1)[0].replace(",", " ").strip()
-        if not body:
-            continue
-        try:
-            vals = [float(p) for p in body.split()]
-        except ValueError:
-            raise InputError(f"{path}:{i}: expected 8 numbers 'x1 y1 x2 y2 x3 y3 x4 y4', "
-                             f"found {body!r}") from None
-        if len(vals) != 8 or not np.all(np.isfinite(vals)):
-            raise InputError(f"{path}:{i}: expected 8 finite numbers, found {len(vals)}")
-        rows.append(vals)
+    rows = [v for _, v in numeric_lines(path, "corner file", 8, "x1 y1 x2 y2 x3 y3 x4 y4")]
     if n_frames is not None and len(rows) != n_frames:
         raise InputError(f"{path}: {len(rows)} corner lines for {n_frames} frames; expected "
                          f"one line per frame")

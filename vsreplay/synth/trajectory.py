@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from vsreplay.errors import InputError
 from vsreplay.synth import se3
+from vsreplay.textio import numeric_lines
 
 
 def _times(t):
@@ -165,23 +166,8 @@ def read_tum(path):
         Naming the file and line of the first bad entry.
     """
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"{path}: cannot read TUM trajectory: {e}") from None
     rows = []
-    for i, line in enumerate(lines, start=1):
-        body = line.split("#", 1)[0].strip()
-        if not body:
-            continue
-        parts = body.split()
-        try:
-            vals = [float(p) for p in parts]
-        except ValueError:
-            raise InputError(f"{path}:{i}: expected 8 numbers 't tx ty tz qx qy qz qw', "
-                             f"found {body!r}") from None
-        if len(vals) != 8 or not np.all(np.isfinite(vals)):
-            raise InputError(f"{path}:{i}: expected 8 finite numbers, found {len(vals)}: {body!r}")
+    for i, vals in numeric_lines(path, "TUM trajectory", 8, "t tx ty tz qx qy qz qw"):
         q = np.asarray(vals[4:])
         if abs(np.linalg.norm(q) - 1.0) > 1e-3:
             raise InputError(f"{path}:{i}: quaternion norm {np.linalg.norm(q):.6f}, expected 1")

@@ -1,0 +1,69 @@
+"""Small text-file helpers shared by the readers and writers of the project.
+
+``numeric_lines`` reads files of numbers, one record a line (TUM trajectories,
+corner files, initial contours); ``write_text_atomic`` writes a whole file or
+nothing (reports, gate results).
+"""
+
+import os
+from pathlib import Path
+
+from vsreplay.errors import InputError
+
+
+def numeric_lines(path, what, expected, columns_hint):
+    """The numeric records of a text file: ``[(line number, [floats]), ...]``.
+
+    ``#`` starts a comment, commas count as spaces, blank lines are skipped.
+
+    Parameters
+    ----------
+    path : str or Path
+    what : str
+        What the file is, for messages ("TUM trajectory").
+    expected : int
+        Numbers per line.
+    columns_hint : str
+        The expected layout, for messages ("t tx ty tz qx qy qz qw").
+
+    Raises
+    ------
+    InputError
+        Naming the file and line of the first bad record.
+    """
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: cannot read {what}: {e}") from None
+    rows = []
+    for i, line in enumerate(lines, start=1):
+        body = line.split("#", 1)[0].replace(",", " ").strip()
+        if not body:
+            continue
+        try:
+            vals = [float(p) for p in body.split()]
+        except ValueError:
+            raise InputError(f"{path}:{i}: expected {expected} numbers '{columns_hint}', "
+                             f"found {body!r}") from None
+        if len(vals) != expected or any(v != v or v in (float("inf"), float("-inf"))
+                                        for v in vals):
+            raise InputError(f"{path}:{i}: expected {expected} finite numbers, found "
+                             f"{len(vals)}: {body!r}")
+        rows.append((i, vals))
+    return rows
+
+
+def write_text_atomic(path, text, what="file"):
+    """Write ``text`` to ``path`` through a hidden sibling and a rename; InputError if
+    the folder cannot be written."""
+    path = Path(path)
+    tmp = path.parent / f".{path.name}.partial-{os.getpid()}"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise InputError(f"{path}: cannot write the {what}: {e.strerror or e}") from None
+    return path
