@@ -60,10 +60,17 @@ class ShapeTrackerConfig:
     match_iterations: int = 10
     match_half_length_px: float = 4.0
     match_tol_px: float = 0.02
-    match_prior: float = 0.3
+    match_prior: float = 0.0
     tukey_c: float = 4.685
     min_valid_fraction: float = 0.25
     min_inlier_fraction: float = 0.3
+    points: bool = True
+    max_points: int = 80
+    point_min_distance_px: float = 8.0
+    point_erode_px: int = 6
+    point_fb_px: float = 1.0
+    point_weight: float = 0.1
+    point_drop_px: float = 3.0
     coarse_motion: bool = True
     coarse_scale: float = 0.5
     coarse_margin_px: float = 40.0
@@ -150,6 +157,10 @@ class ShapeTracker:
         self.kf = kalman.KalmanFilter(np.zeros(12), P0, self.F, self.Q)
         self.lost = False
         self._prev_gray = gray
+        self.pt_template = np.zeros((0, 2))
+        self.pt_cur = np.zeros((0, 2))
+        if self.cfg.points:
+            self._detect_points(gray, np.eye(3))
 
     def _gray(self, image):
         return to_gray(image).astype(np.float32)
@@ -181,7 +192,10 @@ class ShapeTracker:
         gray = self._gray(image)
         x_prev = self.kf.x[:6].copy()
         self.kf.predict()
-        if self.cfg.coarse_motion:
+        moved_points = self.cfg.points and self._flow_points(gray)
+        if moved_points:
+            self._points_update(x_prev)
+        elif self.cfg.coarse_motion:
             self._coarse_update(gray, x_prev)
         self._prev_gray = gray
         t1 = time.perf_counter()
@@ -205,6 +219,8 @@ class ShapeTracker:
             matched = apply_homography(H_img, self.template)
             self._reset_state(matched)
             self.H = H_img
+            if self.cfg.points:
+                self._prune_and_refill_points(gray, H_img)
         t4 = time.perf_counter()
         timings["match_ms"] = 1e3 * (t4 - t3)
         self.lost = not enough or inliers < self.cfg.min_inlier_fraction
@@ -256,6 +272,77 @@ class ShapeTracker:
         H = np.zeros((len(z), 12))
         H[:, :6] = Hn
         return z, H, valid
+
+    # ------------------------------------------------------------------ interior points
+
+    def _detect_points(self, gray, H):
+        """Add corners inside the current contour (eroded); their template coordinates
+        come through ``H^-1`` (beyond the paper: texture pins what edges leave free)."""
+        c = self.cfg
+        need = c.max_points - len(self.pt_cur)
+        if need < 8:
+            return
+        g8 = np.clip(gray, 0, 255).astype(np.uint8)
+        mask = np.zeros(g8.shape, np.uint8)
+        contour = apply_homography(H, self.template)
+        cv2.fillPoly(mask, [np.round(contour).astype(np.int32)], 255)
+        k = 2 * c.point_erode_px + 1
+        mask = cv2.erode(mask, np.ones((k, k), np.uint8))
+        for q in self.pt_cur:  # keep away from the points already tracked
+            cv2.circle(mask, (round(q[0]), round(q[1])), round(c.point_min_distance_px), 0, -1)
+        found = cv2.goodFeaturesToTrack(g8, need, 0.01, c.point_min_distance_px, mask=mask)
+        if found is None:
+            return
+        q = found.reshape(-1, 2).astype(np.float64)
+        p = apply_homography(np.linalg.inv(H), q)
+        self.pt_cur = np.vstack([self.pt_cur, q])
+        self.pt_template = np.vstack([self.pt_template, p])
+
+    def _flow_points(self, gray):
+        """Lucas-Kanade flow of the interior points with a forward-backward check; True
+        when at least 8 survive."""
+        c = self.cfg
+        if len(self.pt_cur) < 8:
+            return False
+        a = np.clip(self._prev_gray, 0, 255).astype(np.uint8)
+        b = np.clip(gray, 0, 255).astype(np.uint8)
+        p0 = self.pt_cur.astype(np.float32).reshape(-1, 1, 2)
+        lk = {"winSize": (21, 21), "maxLevel": 3,
+              "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)}
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, **lk)
+        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **lk)
+        fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1)
+        ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < c.point_fb_px)
+        self.pt_cur = p1.reshape(-1, 2).astype(np.float64)[ok]
+        self.pt_template = self.pt_template[ok]
+        return len(self.pt_cur) >= 8
+
+    def _points_update(self, x_prev):
+        """The points' homography (RANSAC) as a measurement of the whole shape vector."""
+        H, inl = cv2.findHomography(self.pt_template, self.pt_cur, cv2.RANSAC, 2.0)
+        if H is None or inl is None or inl.sum() < 8:
+            return
+        contour = apply_homography(H, self.template)
+        A, t = bspline.fit_affine(self.centred, contour)
+        z = bspline.shape_vector(A, t - self.centre)
+        Hm = np.zeros((6, 12))
+        Hm[:, :6] = np.eye(6)
+        var = np.array([1.0, 1.0, 1e-5, 1e-5, 1e-5, 1e-5])
+        self.kf.x, self.kf.P, _, _ = kalman.update_information(self.kf.x, self.kf.P, z, Hm, var)
+
+    def _prune_and_refill_points(self, gray, H):
+        """Drop points that disagree with the matched homography (on an occluder, or
+        drifted), and top the set up when it has thinned to half."""
+        if len(self.pt_cur):
+            mapped = apply_homography(H, self.pt_template)
+            err = np.linalg.norm(mapped - self.pt_cur, axis=1)
+            keep = err < self.cfg.point_drop_px
+            # the kept points go on from where the flow put them: moving them onto the
+            # homography would let it drift, unpinned, where edges leave it free
+            # (occlusion-sweep, mean error: 0.27 px as is, 1.46 px when moved)
+            self.pt_cur, self.pt_template = self.pt_cur[keep], self.pt_template[keep]
+        if len(self.pt_cur) < self.cfg.max_points // 2:
+            self._detect_points(gray, H)
 
     def _coarse_update(self, gray, x_prev):
         """Image motion of the target's neighbourhood since the last frame, by phase
@@ -324,7 +411,14 @@ class ShapeTracker:
             scale = max(1.4826 * np.median(np.abs(d - np.median(d))), 0.3)
             w = _tukey(d, c.tukey_c * scale)
             inliers = float(np.sum(w > 0)) / len(offset)
-            step = self._gauss_newton(Hn, ps[ok], normals[ok], d * Td[0, 0], w,
+            rows_p, rows_n, rows_d, rows_w = ps[ok], normals[ok], d, w
+            if c.points and len(self.pt_cur) >= 8:
+                pp, pn, pd, pw = self._point_rows(H0, Ts)
+                rows_p = np.vstack([rows_p, pp])
+                rows_n = np.vstack([rows_n, pn])
+                rows_d = np.concatenate([rows_d, pd])
+                rows_w = np.concatenate([rows_w, pw])
+            step = self._gauss_newton(Hn, rows_p, rows_n, rows_d * Td[0, 0], rows_w,
                                       prior, c.match_prior)
             Hn = Hn + step
             Hn = Hn / Hn[2, 2]
@@ -334,6 +428,19 @@ class ShapeTracker:
             if moved < c.match_tol_px:
                 break
         return H0, it, inliers
+
+    def _point_rows(self, H, Ts):
+        """Interior points as two normal-style rows each (x and y): normalised template
+        positions, unit directions, offsets to the tracked positions (px), Tukey weights."""
+        r = self.pt_cur - apply_homography(H, self.pt_template)
+        n = np.linalg.norm(r, axis=1)
+        scale = max(1.4826 * np.median(n), 0.5)
+        w = _tukey(n, self.cfg.tukey_c * scale) * self.cfg.point_weight
+        pp = apply_homography(Ts, self.pt_template)
+        ex = np.tile([1.0, 0.0], (len(pp), 1))
+        ey = np.tile([0.0, 1.0], (len(pp), 1))
+        return (np.vstack([pp, pp]), np.vstack([ex, ey]), np.concatenate([r[:, 0], r[:, 1]]),
+                np.concatenate([w, w]))
 
     @staticmethod
     def _gauss_newton(Hn, ps, normals, target, w, prior=None, prior_weight=0.0):
