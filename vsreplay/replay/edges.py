@@ -147,11 +147,15 @@ class EdgeSearch:
         """NCC (N, M) of each row's template (N, L) with the row's windows centred at every
         sample (0 where the window does not fit)."""
         L = templates.shape[1]
+        prof = prof.astype(np.float32, copy=False)
         win = np.lib.stride_tricks.sliding_window_view(prof, L, axis=1)  # (N, M-L+1, L)
-        a = win - win.mean(axis=2, keepdims=True)
-        b = templates - templates.mean(axis=1, keepdims=True)
-        num = np.einsum("nml,nl->nm", a, b)
-        den = np.sqrt(np.einsum("nml,nml->nm", a, a) * np.sum(b * b, axis=1)[:, None])
+        b = (templates - templates.mean(axis=1, keepdims=True)).astype(np.float32)
+        # sum((w - mean w) b) = sum(w b) since sum(b) = 0; sum((w - mean w)^2) from moments
+        num = np.einsum("nml,nl->nm", win, b)
+        s1 = win.sum(axis=2)
+        s2 = np.einsum("nml,nml->nm", win, win)
+        var = np.maximum(s2 - s1 * s1 / L, 0.0)
+        den = np.sqrt(var * np.sum(b * b, axis=1)[:, None])
         ncc = np.zeros(prof.shape, dtype=np.float64)
         ncc[:, L // 2: L // 2 + win.shape[1]] = num / np.maximum(den, 1e-6)
         return ncc

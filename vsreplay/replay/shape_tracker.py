@@ -97,7 +97,7 @@ def homography_from_points(src, dst):
     A[0::2, 6:8], A[0::2, 8] = -d[:, :1] * s, -d[:, 0]
     A[1::2, 3:5], A[1::2, 5] = s, 1.0
     A[1::2, 6:8], A[1::2, 8] = -d[:, 1:] * s, -d[:, 1]
-    h = np.linalg.svd(A)[2][-1].reshape(3, 3)
+    h = np.linalg.eigh(A.T @ A)[1][:, 0].reshape(3, 3)  # the smallest right singular vector
     H = np.linalg.inv(Td) @ h @ Ts
     return H / H[2, 2]
 
@@ -307,7 +307,7 @@ class ShapeTracker:
         a = np.clip(self._prev_gray, 0, 255).astype(np.uint8)
         b = np.clip(gray, 0, 255).astype(np.uint8)
         p0 = self.pt_cur.astype(np.float32).reshape(-1, 1, 2)
-        lk = {"winSize": (21, 21), "maxLevel": 3,
+        lk = {"winSize": (15, 15), "maxLevel": 3,
               "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)}
         p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, **lk)
         p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **lk)
