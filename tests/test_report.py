@@ -208,7 +208,7 @@ def test_report_figures_are_inline_svg_with_units(scored):
     svgs = _svgs(scored.text)
     assert len(svgs) == 3  # error by frame, precision, timing: one dataset
     texts = [_svg_texts(s) for s in svgs]
-    assert "contour error (px, log scale)" in texts[0]
+    assert "alignment error (px, log scale)" in texts[0]
     assert "frame (index)" in texts[0]
     assert "failure threshold 10 px" in texts[0]
     assert "threshold on corner RMS error (px, square-root scale)" in texts[1]

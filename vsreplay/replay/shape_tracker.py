@@ -20,6 +20,13 @@ Per frame:
 5. The filter's state is reset to the affine part of the matched contour, and the
    perspective remainder is carried to the next prediction.
 
+Beyond the paper: corners inside the target, followed by Lucas-Kanade with a
+forward-backward check, give a homography (RANSAC) that is a measurement of the
+shape vector between steps 1 and 2 (phase correlation of the target's
+surroundings stands in when too few points survive), and they join step 4 as
+low-weight point rows, which pin the parameters that the visible edges leave free
+when part of the outline is hidden.
+
 The template is the initialisation contour; its smooth normals come from a closed
 cubic B-spline fitted to it. The tracker says it has lost the target when too few
 normals find an edge or too few samples agree with the fit; while lost it coasts

@@ -279,7 +279,7 @@ def _error_figure(d, prefix):
     any_failure = False
     for r in d.runs:
         fx = _col(r.df, "frame")
-        err = _col(r.df, "contour_error_px")
+        err = _col(r.df, "alignment_error_px")  # what the failure threshold applies to
         err = np.where(_event(r.df) == "skip", np.nan, err)
         err = np.where(err > 0, err, np.nan)
         positive.append(err[np.isfinite(err)])
@@ -318,7 +318,7 @@ def _error_figure(d, prefix):
     if len(x):
         ax.set_xlim(float(np.nanmin(x)) - 0.5, float(np.nanmax(x)) + 0.5)
     ax.set_xlabel("frame (index)")
-    ax.set_ylabel("contour error (px, log scale)")
+    ax.set_ylabel("alignment error (px, log scale)")
     _style(ax)
     ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.07, 1.0), frameon=False,
               fontsize=9)
