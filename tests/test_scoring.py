@@ -118,3 +118,24 @@ def test_score_cli_rejects_a_dataset_that_fails_validation(book_copy, tmp_path, 
     rc = main(["score", str(book_copy), "--out", str(tmp_path / "runs")])
     assert rc == 2 and "frames/000001.png (frame 1): truncated" in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
+
+
+def test_external_results_score_like_a_tracker(tiny, tmp_path, capsys):
+    # a perfect external tracker: the true corners of every frame
+    table = tiny.truth()
+    lines = [" ".join(f"{table[f'corner{i}_{c}'][k]:.6f}" for i in range(4) for c in "uv")
+             for k in range(tiny.n_frames)]
+    lines[5] = " ".join(["nan"] * 8)  # no estimate in frame 5: a failure
+    res = tmp_path / "mine.txt"
+    res.write_text("\n".join(lines) + "\n")
+    rc = main(["score", str(tiny.path), "--external", str(res), "--name", "mine",
+               "--out", str(tmp_path / "runs")])
+    assert rc == 0
+    run, df = read_run(tmp_path / "runs" / "book-clean" / "mine")
+    assert run["tracker"]["config"]["sha256"] and run["protocol"]["reinit"].startswith("none")
+    assert df["failure"].tolist() == [k == 5 for k in range(tiny.n_frames)]
+    assert np.nanmax(df["corner_rms_px"]) < 1e-5  # corners to 6 decimals
+    # a file with the wrong number of records is bad input
+    res.write_text("\n".join(lines[:-1]) + "\n")
+    assert main(["score", str(tiny.path), "--external", str(res)]) == 2
+    assert "11 records for 12 frames" in capsys.readouterr().err

@@ -46,6 +46,9 @@ def _parser():
     sc.add_argument("--init", type=Path, help="initial contour of --images (u v per line)")
     sc.add_argument("--corners", type=Path, help="corner file of --images (8 numbers a line)")
     sc.add_argument("--fps", type=float, default=25.0, help="frame rate of --images")
+    sc.add_argument("--external", type=Path, help="score an external tracker's results file "
+                    "(corners or homography per line, or a (T, N, 2) .npy of contours)")
+    sc.add_argument("--name", default="external", help="name of the --external tracker")
     rp = sub.add_parser("report", help="write an HTML report of run folders")
     rp.add_argument("runs", type=Path, nargs="+")
     rp.add_argument("--out", type=Path, required=True)
@@ -186,7 +189,7 @@ def cmd_demo(args):
     print(f"report: {report}")
 
 
-def _score_all(datasets, trackers, out_root):
+def _score_all(datasets, trackers, out_root, extra_runs=()):
     from tqdm import tqdm
 
     from vsreplay.replay.scoring import make_tracker_factory, score_dataset, write_scorecard
@@ -204,6 +207,7 @@ def _score_all(datasets, trackers, out_root):
                       unit="frame", file=sys.stderr) as bar:
                 score_dataset(ds, name, out, progress=lambda n: bar.update(n - bar.n))
             run_dirs.append(out)
+    run_dirs += list(extra_runs)
     return write_scorecard(out_root, run_dirs), run_dirs
 
 
@@ -241,9 +245,26 @@ def cmd_score(args):
         return
     if not args.datasets:
         raise InputError("score: give dataset folders, or --images DIR --init CONTOUR.txt")
-    card, _ = _score_all(args.datasets, trackers, args.out)
+    extra = []
+    if args.external is not None:
+        extra.append(_score_external(args))
+        trackers = args.trackers or []
+    card, _ = _score_all(args.datasets, trackers, args.out, extra)
     _print_scorecard(card)
     print(f"runs: {args.out} (scorecard.json)")
+
+
+def _score_external(args):
+    from vsreplay.replay.scoring import score_external
+    from vsreplay.synth.dataset import open_dataset
+
+    if len(args.datasets) != 1:
+        raise InputError(f"--external: give exactly one dataset, found {len(args.datasets)}")
+    ds = open_dataset(args.datasets[0])
+    ds.validate()
+    out = args.out / ds.manifest["scenario"] / args.name
+    score_external(ds, args.external, args.name, out)
+    return out
 
 
 def cmd_report(args):

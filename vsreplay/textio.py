@@ -11,7 +11,7 @@ from pathlib import Path
 from vsreplay.errors import InputError
 
 
-def numeric_lines(path, what, expected, columns_hint):
+def numeric_lines(path, what, expected, columns_hint, allow_nan=False):
     """The numeric records of a text file: ``[(line number, [floats]), ...]``.
 
     ``#`` starts a comment, commas count as spaces, blank lines are skipped.
@@ -25,6 +25,8 @@ def numeric_lines(path, what, expected, columns_hint):
         Numbers per line.
     columns_hint : str
         The expected layout, for messages ("t tx ty tz qx qy qz qw").
+    allow_nan : bool
+        Accept ``nan`` (a record without a value) besides finite numbers.
 
     Raises
     ------
@@ -46,8 +48,9 @@ def numeric_lines(path, what, expected, columns_hint):
         except ValueError:
             raise InputError(f"{path}:{i}: expected {expected} numbers '{columns_hint}', "
                              f"found {body!r}") from None
-        if len(vals) != expected or any(v != v or v in (float("inf"), float("-inf"))
-                                        for v in vals):
+        bad = [v for v in vals if v in (float("inf"), float("-inf")) or (v != v
+                                                                          and not allow_nan)]
+        if len(vals) != expected or bad:
             raise InputError(f"{path}:{i}: expected {expected} finite numbers, found "
                              f"{len(vals)}: {body!r}")
         rows.append((i, vals))

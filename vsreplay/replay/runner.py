@@ -23,7 +23,7 @@ class Protocol:
 
     fail_px: float = 10.0
     skip: int = 5
-    burn_in: int = 0
+    reinit: bool = True
 
 
 @dataclass
@@ -113,7 +113,8 @@ def run_tracker(make_tracker, dataset, protocol=None, progress=None):
             row["status"] = LOST
         if not np.isfinite(err) or err > protocol.fail_px:
             row["failure"] = True
-            tracker, skip_until = None, k + protocol.skip
+            if protocol.reinit:
+                tracker, skip_until = None, k + protocol.skip
         rows.append(row)
         if progress is not None:
             progress(k + 1)

@@ -212,8 +212,11 @@ def _sha256(path):
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def score_dataset(ds, tracker_name, out_dir, protocol=None, progress=None):
+def score_dataset(ds, tracker_name, out_dir, protocol=None, progress=None, factory=None,
+                  config=None):
     """Run and score one tracker on one dataset; writes the run folder atomically.
+
+    ``factory`` and ``config`` stand in for a named tracker (imported results).
 
     Returns
     -------
@@ -221,19 +224,21 @@ def score_dataset(ds, tracker_name, out_dir, protocol=None, progress=None):
         The content of ``run.json``.
     """
     protocol = protocol or Protocol()
-    factory = make_tracker_factory(tracker_name, fps=ds.fps)
+    factory = factory or make_tracker_factory(tracker_name, fps=ds.fps)
     rows, contours = run_tracker(factory, ds, protocol, progress)
     df = frame_table(ds, rows, contours)
     summary = summarize(df, ds.fps)
     run = {
         "metric_spec_version": metrics.METRIC_SPEC_VERSION,
         "vsreplay_version": vsreplay.__version__,
-        "tracker": {"name": tracker_name, "config": _tracker_config(factory)},
+        "tracker": {"name": tracker_name,
+                    "config": config if config is not None else _tracker_config(factory)},
         "dataset": {"path": str(Path(ds.path).resolve()), "scenario": ds.manifest["scenario"],
                     "seed": ds.manifest["seed"], "frames": ds.n_frames, "fps": ds.fps,
                     "manifest_sha256": _sha256(Path(ds.path) / "manifest.json")},
         "protocol": {"fail_px": protocol.fail_px, "skip_frames": protocol.skip,
-                     "reinit": "true contour of the frame after the skip"},
+                     "reinit": "true contour of the frame after the skip" if protocol.reinit
+                     else "none (results imported as they were made)"},
         "summary": {k: {"value": v, "unit": metrics.UNITS.get(k, "")} for k, v in summary.items()},
         "occlusion_bins": metrics.binned_by_occlusion(
             _col(df[df["scored"] | df["failure"]], "contour_error_px"),
@@ -388,3 +393,17 @@ def score_images(folder, init_contour, tracker_name, out_dir, fps=25.0):
            "occlusion_bins": [], "stage_timing_ms": stage_timing(df)}
     _write_run(Path(out_dir), run, df, np.stack(contours))
     return run
+
+
+def score_external(ds, results_path, name, out_dir):
+    """Score an external tracker's per-frame results file (see
+    :mod:`vsreplay.replay.external`) on a dataset, without re-initialisation."""
+    from vsreplay.replay.external import ExternalResults
+
+    corners0 = _corners(ds.truth().iloc[0].to_dict())
+    ExternalResults(results_path, ds.n_frames, corners0, name)  # bad files fail here
+    config = {"results_file": str(Path(results_path).resolve()),
+              "sha256": _sha256(results_path)}
+    return score_dataset(ds, name, out_dir, Protocol(skip=0, reinit=False),
+                         factory=lambda: ExternalResults(results_path, ds.n_frames, corners0,
+                                                         name), config=config)
