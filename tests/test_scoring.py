@@ -139,3 +139,23 @@ def test_external_results_score_like_a_tracker(tiny, tmp_path, capsys):
     res.write_text("\n".join(lines[:-1]) + "\n")
     assert main(["score", str(tiny.path), "--external", str(res)]) == 2
     assert "11 records for 12 frames" in capsys.readouterr().err
+
+
+def test_seed_tracker_says_lost_and_recovers(tiny):
+    from vsreplay.replay.shape_tracker import ShapeTracker, ShapeTrackerConfig
+
+    uv, _ = tiny.contours()
+    frames = list(tiny.frames())
+    tr = ShapeTracker(ShapeTrackerConfig(fps=tiny.fps))
+    tr.init(frames[0].image, uv[0])
+    statuses, errors = [], []
+    sequence = [frames[1], frames[2]] + [None] * 3 + frames[3:]
+    for f in sequence:  # three black frames: the target is gone, then back
+        image = np.zeros_like(frames[0].image) if f is None else f.image
+        step = tr.track(image)
+        statuses.append(step.status)
+        if f is not None:
+            errors.append(float(np.mean(np.linalg.norm(step.contour_px - uv[f.index], axis=1))))
+    assert statuses[:2] == ["tracking", "tracking"]
+    assert statuses[2:5] == ["lost"] * 3  # it knows
+    assert statuses[-1] == "tracking" and errors[-1] < 0.5  # and re-acquires (px)

@@ -66,7 +66,7 @@ class ShapeTrackerConfig:
     edge_threshold: float = 6.0
     match_iterations: int = 10
     match_half_length_px: float = 4.0
-    match_tol_px: float = 0.02
+    match_tol_px: float = 0.05
     match_prior: float = 0.0
     tukey_c: float = 4.685
     min_valid_fraction: float = 0.25
