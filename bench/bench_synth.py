@@ -76,22 +76,27 @@ def main():
     ap.add_argument("--scenario", default="book-clutter-shadows")
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--memory", action="store_true", help="also peak memory, 100 vs 1000 frames")
+    ap.add_argument("--repeat", type=int, default=3, help="rounds of bare loop + generation")
     args = ap.parse_args()
     spec, _ = load_scenario(args.scenario, [f"frames={args.frames}"])
     print(f"scenario {spec.name}, {spec.camera.width}x{spec.camera.height}, "
           f"{args.frames} frames, shadows {spec.lighting.shadows}")
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        before = bare_loop(spec, args.frames)
-        steady, total = generation(spec, args.frames, root)
-        after = bare_loop(spec, args.frames)
+        ratios = []
+        for r in range(args.repeat):  # alternate, so that load changes hit both alike
+            before = bare_loop(spec, args.frames)
+            steady, total = generation(spec, args.frames, root)
+            after = bare_loop(spec, args.frames)
+            bare = float(np.mean([before, after]))
+            ratios.append(steady / bare)
+            print(f"round {r + 1}: bare {before:6.2f} / {after:6.2f} frames/s (before / after), "
+                  f"generate {steady:6.2f} frames/s steady, {args.frames / total:6.2f} end to "
+                  f"end; ratio {steady / bare:.3f}")
         stock = bare_loop(spec, args.frames, depth=True)
-        bare = float(np.mean([before, after]))
-        print(f"bare render loop       {before:6.2f} / {after:6.2f} frames/s (before / after)")
         print(f"pyrender colour+depth  {stock:6.2f} frames/s (stock readback, for reference)")
-        print(f"synth generate         {steady:6.2f} frames/s steady state, "
-              f"{args.frames / total:6.2f} frames/s end to end ({total:.1f} s)")
-        print(f"ratio generate / bare  {steady / bare:6.3f}   (goal >= 0.85)")
+        print(f"ratio generate / bare  median {np.median(ratios):.3f} of {len(ratios)} rounds "
+              f"(goal >= 0.85)")
         if args.memory:
             m100 = peak_rss_mib(spec.name, 100, root)
             m1000 = peak_rss_mib(spec.name, 1000, root)
