@@ -143,22 +143,33 @@ class EdgeSearch:
         prof, _ = sample_lines(gray, points, normals, self.profile_offsets())
         return prof
 
-    def _ncc(self, prof, templates):
-        """NCC (N, M) of each row's template (N, L) with the row's windows centred at every
-        sample (0 where the window does not fit)."""
+    def _ncc_at(self, prof, templates, r, c):
+        """NCC (K,) of row ``r``'s template with the window of ``prof`` centred at ``c``
+        (0 where the window does not fit)."""
         L = templates.shape[1]
-        prof = prof.astype(np.float32, copy=False)
-        win = np.lib.stride_tricks.sliding_window_view(prof, L, axis=1)  # (N, M-L+1, L)
-        b = (templates - templates.mean(axis=1, keepdims=True)).astype(np.float32)
-        # sum((w - mean w) b) = sum(w b) since sum(b) = 0; sum((w - mean w)^2) from moments
-        num = np.einsum("nml,nl->nm", win, b)
-        s1 = win.sum(axis=2)
-        s2 = np.einsum("nml,nml->nm", win, win)
-        var = np.maximum(s2 - s1 * s1 / L, 0.0)
-        den = np.sqrt(var * np.sum(b * b, axis=1)[:, None])
-        ncc = np.zeros(prof.shape, dtype=np.float64)
-        ncc[:, L // 2: L // 2 + win.shape[1]] = num / np.maximum(den, 1e-6)
-        return ncc
+        h = L // 2
+        ok = (c - h >= 0) & (c + h < prof.shape[1])
+        out = np.zeros(len(r))
+        if not ok.any():
+            return out
+        win = np.lib.stride_tricks.sliding_window_view(prof, L, axis=1)[r[ok], c[ok] - h]
+        a = win - win.mean(axis=1, keepdims=True)
+        b = templates[r[ok]] - templates[r[ok]].mean(axis=1, keepdims=True)
+        den = np.sqrt(np.sum(a * a, axis=1) * np.sum(b * b, axis=1))
+        out[ok] = np.sum(a * b, axis=1) / np.maximum(den, 1e-6)
+        return out
+
+    def _log_ratio_at(self, prof, r, c):
+        """log(mean beyond / mean before) over ``side_px`` around samples ``(r, c)``, (K,)."""
+        w = max(1, round(self.side_px / self.step))
+        M = prof.shape[1]
+        cs = np.concatenate([np.zeros((prof.shape[0], 1)), np.cumsum(prof, axis=1,
+                                                                    dtype=np.float64)], axis=1)
+        lo_a, lo_b = np.clip(c - w, 0, M), np.clip(c, 0, M)
+        hi_a, hi_b = np.clip(c + 1, 0, M), np.clip(c + 1 + w, 0, M)
+        before = (cs[r, lo_b] - cs[r, lo_a]) / np.maximum(lo_b - lo_a, 1)
+        beyond = (cs[r, hi_b] - cs[r, hi_a]) / np.maximum(hi_b - hi_a, 1)
+        return np.log((beyond + 1.0) / (before + 1.0))
 
     def search(self, gray, points, normals, half_length, polarity=None, sigma_prior=None,
                templates=None, log_ratios=None):
@@ -197,16 +208,18 @@ class EdgeSearch:
         peak = np.zeros_like(p, dtype=bool)
         peak[:, 1:-1] = (p[:, 1:-1] > p[:, :-2]) & (p[:, 1:-1] >= p[:, 2:])
         peak &= (p > self.threshold) & inside & (np.abs(t)[None, :] <= half[:, None])
-        score = np.where(peak, p, 0.0)
+        r, c = np.nonzero(peak)  # candidates only: the likeness terms cost per sample
+        score_k = p[r, c].astype(np.float64)
         if sigma_prior is not None:
             s = np.broadcast_to(np.asarray(sigma_prior, dtype=np.float64), (len(points),))
-            score = score * np.exp(-0.5 * (t[None, :] / s[:, None]) ** 2)
+            score_k *= np.exp(-0.5 * (t[c] / s[r]) ** 2)
         if templates is not None:
-            score = score * np.clip(self._ncc(prof, templates), 0.0, None) ** 4
+            score_k *= np.clip(self._ncc_at(prof, templates, r, c), 0.0, None) ** 4
         if log_ratios is not None:
-            before, beyond = self._side_means(prof.astype(np.float64))
-            lr = np.log((beyond + 1.0) / (before + 1.0))
-            score = score * np.exp(-0.5 * ((lr - log_ratios[:, None]) / self.ratio_sigma) ** 2)
+            score_k *= np.exp(-0.5 * ((self._log_ratio_at(prof, r, c) - log_ratios[r])
+                                      / self.ratio_sigma) ** 2)
+        score = np.zeros(p.shape)
+        score[r, c] = score_k
         j = np.argmax(score, axis=1)
         rows = np.arange(len(points))
         found = score[rows, j] > 0

@@ -289,17 +289,25 @@ class ShapeTracker:
         need = c.max_points - len(self.pt_cur)
         if need < 8:
             return
-        g8 = np.clip(gray, 0, 255).astype(np.uint8)
-        mask = np.zeros(g8.shape, np.uint8)
         contour = apply_homography(H, self.template)
-        cv2.fillPoly(mask, [np.round(contour).astype(np.int32)], 255)
+        h, w = gray.shape
+        x0, y0 = np.clip(np.floor(contour.min(axis=0)).astype(int), 0, [w - 1, h - 1])
+        x1, y1 = np.clip(np.ceil(contour.max(axis=0)).astype(int) + 1, 1, [w, h])
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            return
+        # corners of the target's bounding box only: the corner response of the whole
+        # image costs 3-4 ms at 640x480
+        g8 = np.clip(gray[y0:y1, x0:x1], 0, 255).astype(np.uint8)
+        mask = np.zeros(g8.shape, np.uint8)
+        cv2.fillPoly(mask, [np.round(contour - [x0, y0]).astype(np.int32)], 255)
         k = 2 * c.point_erode_px + 1
         mask = cv2.erode(mask, np.ones((k, k), np.uint8))
-        for q in self.pt_cur:  # keep away from the points already tracked
+        for q in self.pt_cur - [x0, y0]:  # keep away from the points already tracked
             cv2.circle(mask, (round(q[0]), round(q[1])), round(c.point_min_distance_px), 0, -1)
         found = cv2.goodFeaturesToTrack(g8, need, 0.01, c.point_min_distance_px, mask=mask)
         if found is None:
             return
+        found = found + np.array([x0, y0], np.float32)
         q = found.reshape(-1, 2).astype(np.float64)
         p = apply_homography(np.linalg.inv(H), q)
         self.pt_cur = np.vstack([self.pt_cur, q])
