@@ -40,9 +40,7 @@ def dog_kernel(sigma, step):
     t = np.arange(-half, half + 1) * step
     g = np.exp(-0.5 * (t / sigma) ** 2)
     k = -t * g  # derivative of a Gaussian
-    # response to a unit step at 0 is sum over t < 0 of -k ... normalise on it
-    resp = np.sum(k[t < 0]) * -1.0 + 0.5 * 0.0
-    k = k / abs(resp)
+    k = k / np.sum(k[t < 0])  # a unit step's response is the sum of one side's taps
     return k[::-1].astype(np.float32)  # correlation kernel for cv2.filter2D
 
 

@@ -10,7 +10,7 @@ toolkits do). A tracker that raises is scored as failing on that frame.
 """
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -24,14 +24,6 @@ class Protocol:
     fail_px: float = 10.0
     skip: int = 5
     reinit: bool = True
-
-
-@dataclass
-class RunRecord:
-    """What the runner records per processed frame (lists, one entry per frame)."""
-
-    rows: list = field(default_factory=list)
-    contours: dict = field(default_factory=dict)
 
 
 def _visible_error(contour, truth_uv, flags):
