@@ -20,8 +20,8 @@ Per frame:
 5. The filter's state is reset to the affine part of the matched contour, and the
    perspective remainder is carried to the next prediction.
 
-Beyond the paper: corners inside the target, followed by Lucas-Kanade with a
-forward-backward check, give a homography (RANSAC) that is a measurement of the
+Beyond the paper: corners inside the target, followed by Lucas-Kanade (an optional
+forward-backward check), give a homography (RANSAC) that is a measurement of the
 shape vector between steps 1 and 2 (phase correlation of the target's
 surroundings stands in when too few points survive), and they join step 4 as
 low-weight point rows, which pin the parameters that the visible edges leave free
@@ -75,7 +75,7 @@ class ShapeTrackerConfig:
     max_points: int = 80
     point_min_distance_px: float = 8.0
     point_erode_px: int = 6
-    point_fb_px: float = 1.0
+    point_fb_px: float = 0.0
     point_weight: float = 0.1
     point_drop_px: float = 3.0
     coarse_motion: bool = True
@@ -149,7 +149,8 @@ class ShapeTracker:
         self.centred = self.template - self.centre
         self.spline = bspline.ClosedBSpline(min(self.cfg.n_control, len(self.template) // 2),
                                             len(self.template))
-        self._pinv = np.linalg.pinv(self.spline.B)
+        # tangents of the least-squares B-spline through any point set, in one product
+        self._tangent_op = self.spline.dB @ np.linalg.pinv(self.spline.B)
         self.J = bspline.point_jacobian(self.centred)  # (M, 2, 6)
         gray = self._gray(image)
         normals = self._normals(self.template)
@@ -163,20 +164,24 @@ class ShapeTracker:
                      * 2)
         self.kf = kalman.KalmanFilter(np.zeros(12), P0, self.F, self.Q)
         self.lost = False
-        self._prev_gray = gray
+        self._prev_gray, self._prev_g8 = gray, self._g8
         self.pt_template = np.zeros((0, 2))
         self.pt_cur = np.zeros((0, 2))
         if self.cfg.points:
             self._detect_points(gray, np.eye(3))
 
     def _gray(self, image):
-        return to_gray(image).astype(np.float32)
+        """The image as float32 gray for the edge search; the uint8 gray it came from is
+        kept in ``self._g8`` for the point tracker."""
+        self._g8 = to_gray(image)
+        return self._g8.astype(np.float32)
 
     def _normals(self, points):
         """Unit normals (M, 2) of the closed curve through ``points`` (its B-spline fit),
         oriented outwards."""
-        Q = self._pinv @ points
-        n = self.spline.normals(Q)
+        t = self._tangent_op @ points
+        n = np.column_stack([t[:, 1], -t[:, 0]])
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
         area2 = np.sum(points[:, 0] * np.roll(points[:, 1], -1)
                        - np.roll(points[:, 0], -1) * points[:, 1])
         return n if area2 > 0 else -n  # image y is down: positive area = clockwise seen
@@ -204,7 +209,7 @@ class ShapeTracker:
             self._points_update(x_prev)
         elif self.cfg.coarse_motion:
             self._coarse_update(gray, x_prev)
-        self._prev_gray = gray
+        self._prev_gray, self._prev_g8 = gray, self._g8
         t1 = time.perf_counter()
         timings["predict_ms"] = 1e3 * (t1 - t0)
         predicted, carried = self._contour(self.kf.x[:6], x_prev)
@@ -297,7 +302,7 @@ class ShapeTracker:
             return
         # corners of the target's bounding box only: the corner response of the whole
         # image costs 3-4 ms at 640x480
-        g8 = np.clip(gray[y0:y1, x0:x1], 0, 255).astype(np.uint8)
+        g8 = self._g8[y0:y1, x0:x1]
         mask = np.zeros(g8.shape, np.uint8)
         cv2.fillPoly(mask, [np.round(contour - [x0, y0]).astype(np.int32)], 255)
         k = 2 * c.point_erode_px + 1
@@ -319,15 +324,16 @@ class ShapeTracker:
         c = self.cfg
         if len(self.pt_cur) < 8:
             return False
-        a = np.clip(self._prev_gray, 0, 255).astype(np.uint8)
-        b = np.clip(gray, 0, 255).astype(np.uint8)
+        a, b = self._prev_g8, self._g8
         p0 = self.pt_cur.astype(np.float32).reshape(-1, 1, 2)
         lk = {"winSize": (15, 15), "maxLevel": 3,
               "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)}
         p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, **lk)
-        p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **lk)
-        fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1)
-        ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < c.point_fb_px)
+        ok = st1.ravel() == 1
+        if c.point_fb_px > 0:  # forward-backward check
+            p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **lk)
+            fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1)
+            ok &= (st2.ravel() == 1) & (fb < c.point_fb_px)
         self.pt_cur = p1.reshape(-1, 2).astype(np.float64)[ok]
         self.pt_template = self.pt_template[ok]
         return len(self.pt_cur) >= 8
