@@ -26,7 +26,10 @@ def _size(text):
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog="vsreplay", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="vsreplay", description="Offline dataset-replay evaluator for contour trackers "
+        "and visual servoing: generate datasets with exact ground truth, score trackers, "
+        "write reports, gate CI. Exit status: 0 success, 1 failed gate, 2 bad input.")
     sub = p.add_subparsers(dest="command", required=True)
 
     demo = sub.add_parser("demo", help="the main job on its default: generate the default "
@@ -50,14 +53,15 @@ def _parser():
                     "(corners or homography per line, or a (T, N, 2) .npy of contours)")
     sc.add_argument("--name", default="external", help="name of the --external tracker")
     rp = sub.add_parser("report", help="write an HTML report of run folders")
-    rp.add_argument("runs", type=Path, nargs="+")
-    rp.add_argument("--out", type=Path, required=True)
+    rp.add_argument("runs", type=Path, nargs="+", help="run folders, or roots holding them")
+    rp.add_argument("--out", type=Path, required=True, help="the HTML file to write")
     gt = sub.add_parser("gate", help="check run folders against thresholds (exit 1 on fail)")
-    gt.add_argument("runs", type=Path, nargs="+")
-    gt.add_argument("--config", type=Path, required=True)
-    gt.add_argument("--baseline", type=Path)
-    gt.add_argument("--junit", type=Path)
-    gt.add_argument("--markdown", type=Path)
+    gt.add_argument("runs", type=Path, nargs="+", help="run folders, or roots holding them")
+    gt.add_argument("--config", type=Path, required=True,
+                    help="TOML thresholds: [metrics.NAME] max/min/max_relative/min_relative")
+    gt.add_argument("--baseline", type=Path, help="run folder for the relative thresholds")
+    gt.add_argument("--junit", type=Path, help="write JUnit XML here")
+    gt.add_argument("--markdown", type=Path, help="write a Markdown summary here")
 
     synth = sub.add_parser("synth", help="generate, validate and inspect datasets")
     ss = synth.add_subparsers(dest="synth_command", required=True)
@@ -73,9 +77,9 @@ def _parser():
     g.add_argument("--force", action="store_true", help="replace an existing dataset")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     v = ss.add_parser("validate", help="re-hash and check a dataset folder")
-    v.add_argument("dataset", type=Path)
+    v.add_argument("dataset", type=Path, help="a dataset folder")
     i = ss.add_parser("info", help="summarise a dataset (and draw a contact sheet)")
-    i.add_argument("dataset", type=Path)
+    i.add_argument("dataset", type=Path, help="a dataset folder")
     i.add_argument("--sheet", type=Path, help="write a contact sheet PNG here")
     i.add_argument("--json", action="store_true", help="print the summary as JSON")
     return p
