@@ -63,6 +63,7 @@ class ShapeTrackerConfig:
     init_translation_std_px: float = 2.0
     init_deformation_std: float = 0.01
     edge_sigma_px: float = 1.2
+    edge_step_px: float = 0.5
     edge_threshold: float = 6.0
     match_iterations: int = 10
     match_half_length_px: float = 4.0
@@ -127,8 +128,9 @@ class ShapeTracker:
     def __init__(self, config=None):
         self.cfg = config or ShapeTrackerConfig()
         c = self.cfg
-        self.edges = EdgeSearch(sigma=c.edge_sigma_px, threshold=c.edge_threshold)
-        self.match_edges = EdgeSearch(sigma=c.edge_sigma_px, threshold=c.edge_threshold)
+        self.edges = EdgeSearch(sigma=c.edge_sigma_px, step=c.edge_step_px,
+                                threshold=c.edge_threshold)
+        self.match_edges = self.edges
         self.F, self.Q = kalman.ar2_model(
             [(2, c.translation_beta, c.translation_omega, c.translation_rms_px),
              (4, c.deformation_beta, c.deformation_omega, c.deformation_rms)], 1.0 / c.fps)
