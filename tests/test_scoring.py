@@ -159,3 +159,26 @@ def test_seed_tracker_says_lost_and_recovers(tiny):
     assert statuses[:2] == ["tracking", "tracking"]
     assert statuses[2:5] == ["lost"] * 3  # it knows
     assert statuses[-1] == "tracking" and errors[-1] < 0.5  # and re-acquires (px)
+
+
+def test_score_a_plain_image_folder(tiny, tmp_path):
+    import shutil
+
+    rec = tmp_path / "recording"
+    (rec / "frames").mkdir(parents=True)
+    table = tiny.truth()
+    for k in range(tiny.n_frames):
+        shutil.copy(tiny.frame_path(k), rec / "frames" / f"img{k:03d}.png")
+    (rec / "corners.txt").write_text("\n".join(
+        " ".join(f"{table[f'corner{i}_{c}'][k]:.6f}" for i in range(4) for c in "uv")
+        for k in range(tiny.n_frames)) + "\n")
+    uv, _ = tiny.contours()
+    init = tmp_path / "init.txt"
+    init.write_text("\n".join(f"{u:.6f} {v:.6f}" for u, v in uv[0][::8]) + "\n")
+    assert main(["score", "--images", str(rec), "--init", str(init), "--tracker", "seed",
+                 "--out", str(tmp_path / "runs")]) == 0
+    run, df = read_run(tmp_path / "runs" / "recording" / "seed")
+    assert run["dataset"]["kind"] == "image folder" and len(df) == tiny.n_frames
+    # the corners were only given as truth: they are scored, to well under a pixel
+    assert run["summary"]["corner_rms_mean_px"]["value"] < 0.5
+    assert run["summary"]["time_median_ms"]["unit"] == "ms"

@@ -361,19 +361,14 @@ def score_images(folder, init_contour, tracker_name, out_dir, fps=25.0):
     rows = [{"frame": 0, "event": "init", "status": "tracking", "failure": False,
              "scored": False}]
     contours = [init_contour]
-    corners0 = _corners(first.truth)
-    H0_inv = None
-    if corners0 is not None:
-        from vsreplay.replay.shape_tracker import homography_from_points
-
-        H0_inv = homography_from_points(corners0, corners0)
+    corners0 = _corners(first.truth)  # the tracker's homography maps frame 0 to each frame
     for fr in frames:
         step = tracker.track(fr.image)
         row = {"frame": fr.index, "event": "track", "status": step.status, "failure": False,
                "scored": True, **{f"t_{k}": v for k, v in step.timings_ms.items()}}
         row["step_ms"] = step.timings_ms.get("total_ms", np.nan)
         true_c = _corners(fr.truth)
-        if true_c is not None and step.homography is not None and H0_inv is not None:
+        if true_c is not None and step.homography is not None and corners0 is not None:
             row["corner_rms_px"], row["corner_mean_px"] = metrics.corner_errors(
                 mapped(step.homography, corners0), true_c)
         rows.append(row)
