@@ -235,11 +235,16 @@ class EdgeSearch:
         with np.errstate(divide="ignore", invalid="ignore"):
             frac = np.where(den < 0, 0.5 * (a - c) / den, 0.0)
         t0 = t[jj] + self.step * np.clip(frac, -0.5, 0.5)
-        pos = np.clip(p, 0.0, None)
         radius = 2.5 * self.sigma
+        # only the samples that can fall in the window: +-(radius + a step) around j
+        k = np.arange(-int(np.ceil(radius / self.step)) - 2, int(np.ceil(radius / self.step)) + 3)
+        idx = np.clip(jj[:, None] + k[None, :], 0, len(t) - 1)
+        inside = (jj[:, None] + k[None, :] >= 0) & (jj[:, None] + k[None, :] < len(t))
+        pos = np.clip(np.take_along_axis(p, idx, axis=1), 0.0, None) * inside
+        tw = t[idx]
         for _ in range(iterations):
-            w = np.clip((radius - np.abs(t[None, :] - t0[:, None])) / self.step + 0.5, 0.0, 1.0)
+            w = np.clip((radius - np.abs(tw - t0[:, None])) / self.step + 0.5, 0.0, 1.0)
             gw = pos * w
             total = gw.sum(axis=1)
-            t0 = np.where(total > 0, (gw @ t) / np.maximum(total, 1e-12), t0)
+            t0 = np.where(total > 0, np.sum(gw * tw, axis=1) / np.maximum(total, 1e-12), t0)
         return t0
