@@ -152,7 +152,7 @@ def test_perspective_matching_recovers_a_known_homography_from_exact_normal_meas
     template = np.column_stack([160 + r * np.cos(a), 120 + r * np.sin(a)])
     H_true = np.array([[1.05, 0.08, 6.0], [-0.04, 0.97, -4.0], [2e-4, -1.5e-4, 1.0]])
     truth = apply_homography(H_true, template)
-    tr = ShapeTracker(ShapeTrackerConfig(match_prior=0.0))  # the solver alone, no pull
+    tr = ShapeTracker(ShapeTrackerConfig(points=False))  # the edge solver alone
     tr.init(np.zeros((240, 320), np.uint8), template)
     tr.polarity = np.ones(len(tr.template))
     tr.profiles = None

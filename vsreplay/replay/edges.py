@@ -111,25 +111,12 @@ class EdgeSearch:
     side_px: float = 3.0
     ratio_sigma: float = 0.25
 
-    def _side_means(self, prof):
-        """Mean intensity (N, M) of the ``side_px`` before and beyond every sample."""
-        w = max(1, round(self.side_px / self.step))
-        c = np.concatenate([np.zeros((prof.shape[0], 1)), np.cumsum(prof, axis=1)], axis=1)
-        M = prof.shape[1]
-        j = np.arange(M)
-        lo_a, lo_b = np.clip(j - w, 0, M), np.clip(j, 0, M)  # [j - w, j)
-        hi_a, hi_b = np.clip(j + 1, 0, M), np.clip(j + 1 + w, 0, M)  # (j, j + w]
-        before = (c[:, lo_b] - c[:, lo_a]) / np.maximum(lo_b - lo_a, 1)
-        beyond = (c[:, hi_b] - c[:, hi_a]) / np.maximum(hi_b - hi_a, 1)
-        return before, beyond
-
     def log_ratios(self, gray, points, normals):
         """log(mean beyond / mean before) across the edges at ``points``, shape (N,)."""
         t = self.offsets(self.side_px + self.step)
         prof, _ = sample_lines(gray, points, normals, t)
-        before, beyond = self._side_means(prof.astype(np.float64))
-        j = len(t) // 2
-        return np.log((beyond[:, j] + 1.0) / (before[:, j] + 1.0))
+        rows = np.arange(len(points))
+        return self._log_ratio_at(prof, rows, np.full(len(points), len(t) // 2))
 
     def profile_offsets(self):
         """Positions (L,) px of a recorded edge profile, centred on the edge."""

@@ -68,7 +68,6 @@ class ShapeTrackerConfig:
     match_iterations: int = 10
     match_half_length_px: float = 4.0
     match_tol_px: float = 0.05
-    match_prior: float = 0.0
     tukey_c: float = 4.685
     min_valid_fraction: float = 0.25
     min_inlier_fraction: float = 0.3
@@ -418,7 +417,6 @@ class ShapeTracker:
         Td = _normalizer(apply_homography(H0, self.template))
         Hn = Td @ H0 @ np.linalg.inv(Ts)
         Hn = Hn / Hn[2, 2]
-        prior = Hn.copy()
         inliers = 0.0
         it = 0
         for it in range(1, c.match_iterations + 1):
@@ -441,8 +439,7 @@ class ShapeTracker:
                 rows_n = np.vstack([rows_n, pn])
                 rows_d = np.concatenate([rows_d, pd])
                 rows_w = np.concatenate([rows_w, pw])
-            step = self._gauss_newton(Hn, rows_p, rows_n, rows_d * Td[0, 0], rows_w,
-                                      prior, c.match_prior)
+            step = self._gauss_newton(Hn, rows_p, rows_n, rows_d * Td[0, 0], rows_w)
             Hn = Hn + step
             Hn = Hn / Hn[2, 2]
             H0 = np.linalg.inv(Td) @ Hn @ Ts
@@ -466,12 +463,10 @@ class ShapeTracker:
                 np.concatenate([w, w]))
 
     @staticmethod
-    def _gauss_newton(Hn, ps, normals, target, w, prior=None, prior_weight=0.0):
+    def _gauss_newton(Hn, ps, normals, target, w):
         """One weighted Gauss-Newton step of the 8 parameters of ``Hn`` (normalised coords)
-        moving each mapped point ``target`` along its normal, with a weak pull
-        (``prior_weight`` per parameter, against the data's weight of one per sample)
-        towards ``prior``, the filter's estimate: parameters the visible edges leave
-        free (a quadrilateral with one side hidden) stay where the filter put them."""
+        moving each mapped point ``target`` along its normal (a point constraint is two
+        rows, along x and along y)."""
         x, y = ps[:, 0], ps[:, 1]
         den = Hn[2, 0] * x + Hn[2, 1] * y + 1.0
         u = (Hn[0, 0] * x + Hn[0, 1] * y + Hn[0, 2]) / den
@@ -480,11 +475,7 @@ class ShapeTracker:
         J = np.column_stack([nx * x, nx * y, nx, ny * x, ny * y, ny,
                              -(nx * u + ny * v) * x, -(nx * u + ny * v) * y]) / den[:, None]
         JW = J.T * w
-        A = JW @ J + (prior_weight + 1e-9) * np.eye(8)
-        b = JW @ target
-        if prior is not None and prior_weight > 0:
-            b = b - prior_weight * (Hn - prior).ravel()[:8]
-        dh = np.linalg.solve(A, b)
+        dh = np.linalg.solve(JW @ J + 1e-9 * np.eye(8), JW @ target)
         step = np.zeros((3, 3))
         step.flat[:8] = dh
         return step

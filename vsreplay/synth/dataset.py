@@ -77,14 +77,6 @@ def encode_png(image, compression=1, strategy="huffman"):
     return buf.tobytes()
 
 
-def decode_png(data, where):
-    """Decode PNG bytes to RGB (H, W, 3) or gray (H, W) uint8; DatasetError naming ``where``."""
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise DatasetError(f"{where}: not a decodable PNG image")
-    return img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-
-
 # --------------------------------------------------------------------------- writing
 
 

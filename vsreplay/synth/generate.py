@@ -136,9 +136,9 @@ class _Sequence:
             for i, ctl in enumerate(self.controllers):
                 poses[f"occluder{i}"] = ctl.pose(s, cam2world, self.geom.contour_obj)
         occ = scene_occluders(self.scene, poses)
-        truth = frame_truth(k, self.times[k] if k < self.T else 0.0, self.camera, cam2world,
+        truth = frame_truth(k, self.times[k], self.camera, cam2world,
                             self.desired, self.geom, occ, self.stereo, self.dots)
-        return _Plan(k, float(self.times[k]) if k < self.T else 0.0, cam2world, poses, truth)
+        return _Plan(k, float(self.times[k]), cam2world, poses, truth)
 
 
 def _render_frame(renderer, seq, plan):

@@ -146,9 +146,3 @@ def interpolate(start, end, s, mode="se3"):
         raise ValueError(f"mode: expected 'se3' or 'decoupled', got {mode!r}")
     return out[0] if np.ndim(s) == 0 else out
 
-
-def angle_between(pose_a, pose_b):
-    """Rotation angle (rad) and translation distance (m) between two poses."""
-    A, B = _check.pose(pose_a, "pose_a"), _check.pose(pose_b, "pose_b")
-    angle = Rotation.from_matrix(A[:3, :3].T @ B[:3, :3]).magnitude()
-    return float(angle), float(np.linalg.norm(A[:3, 3] - B[:3, 3]))
