@@ -178,3 +178,129 @@ def test_dlt_homography_from_points_is_exact():
     H_true = np.array([[0.9, 0.1, 12.0], [-0.05, 1.1, -8.0], [1e-4, 2e-4, 1.0]])
     H = homography_from_points(src, apply_homography(H_true, src))
     np.testing.assert_allclose(H, H_true, atol=1e-9)
+
+
+def _book_lines(small_book, seed):
+    """Frame 3 of the small book as float gray, and lines around its true contour moved
+    by up to 3 px along their normals, with the frame-0 profiles as templates."""
+    from vsreplay.replay.api import to_gray
+    from vsreplay.synth.dataset import open_dataset, read_image
+
+    ds = open_dataset(small_book)
+    uv, _ = ds.contours()
+    gray0 = to_gray(read_image(ds.frame_path(0))).astype(np.float32)
+    gray = to_gray(read_image(ds.frame_path(3))).astype(np.float32)
+    tang = np.roll(uv[3], -1, axis=0) - np.roll(uv[3], 1, axis=0)
+    normals = np.column_stack([tang[:, 1], -tang[:, 0]]) / np.linalg.norm(tang, axis=1)[:, None]
+    rng = np.random.default_rng(seed)
+    pts = uv[3] + rng.uniform(-3, 3, len(uv[3]))[:, None] * normals
+    tang0 = np.roll(uv[0], -1, axis=0) - np.roll(uv[0], 1, axis=0)
+    n0 = np.column_stack([tang0[:, 1], -tang0[:, 0]]) / np.linalg.norm(tang0, axis=1)[:, None]
+    return gray0, gray, pts, normals, uv[0], n0
+
+
+@pytest.mark.parametrize("options", ["plain", "polarity+prior", "all"])
+def test_compiled_edge_search_equals_the_numpy_reference(small_book, options):
+    import edge_reference
+
+    gray0, gray, pts, normals, uv0, n0 = _book_lines(small_book, seed=4)
+    es = EdgeSearch(threshold=5.0)
+    kw = {}
+    if options != "plain":
+        t, g, _ = es.gradient(gray0, uv0, n0, 2.0)
+        pol = np.where(g[:, len(t) // 2] < 0, -1.0, 1.0)  # each template edge's polarity
+        kw = {"polarity": pol, "sigma_prior": np.linspace(0.8, 4.0, len(pts))}
+    if options == "all":
+        kw["templates"] = es.profiles(gray0, uv0, n0)
+        kw["log_ratios"] = es.log_ratios(gray0, uv0, n0)
+    half = np.linspace(3.0, 8.0, len(pts))
+    got, got_s = es.search(gray, pts, normals, half, **kw)
+    ref, ref_s = edge_reference.search(es, gray, pts, normals, half, **kw)
+    assert np.isfinite(ref).mean() > 0.9  # the comparison is not over empty lines
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+    np.testing.assert_allclose(got, ref, atol=1e-9, rtol=0, equal_nan=True)  # px
+    np.testing.assert_allclose(got_s, ref_s, atol=1e-9, rtol=0)  # gray levels
+
+
+def test_compiled_line_sampling_equals_scipy(small_book):
+    import edge_reference
+
+    from vsreplay.replay.edges import sample_lines
+
+    _, gray, pts, normals, _, _ = _book_lines(small_book, seed=5)
+    pts = pts.copy()
+    pts[:5] = [[-3.0, 10.0], [0.0, 0.0], [319.0, 239.0], [330.0, 100.0], [100.0, 250.0]]
+    t = np.linspace(-6.0, 6.0, 25)
+    got, got_in = sample_lines(gray, pts, normals, t)
+    ref, ref_in = edge_reference.sample_lines(gray, pts, normals, t)
+    np.testing.assert_allclose(got, ref, atol=1e-9, rtol=0)  # gray levels, border replicated
+    np.testing.assert_array_equal(got_in, ref_in)
+
+
+# --------------------------------------------------------------------------- robust kernels
+
+
+def test_homography_rows_are_the_derivatives_of_the_normal_displacement():
+    from vsreplay.replay import robust
+
+    rng = np.random.default_rng(8)
+    Hn = np.array([[1.02, 0.05, 0.1], [-0.03, 0.98, -0.2], [0.04, -0.02, 1.0]])
+    ps = rng.uniform(-1.5, 1.5, (20, 2))
+    ang = rng.uniform(0, 2 * np.pi, 20)
+    normals = np.column_stack([np.cos(ang), np.sin(ang)])
+    J = robust.homography_rows(Hn, ps, normals)
+    eps = 1e-6
+    for k in range(8):  # central differences of n . h(p) in each of the 8 free entries
+        d = np.zeros(9)
+        d[k] = eps
+        hp = apply_homography(Hn + d.reshape(3, 3), ps)
+        hm = apply_homography(Hn - d.reshape(3, 3), ps)
+        fd = np.sum(normals * (hp - hm), axis=1) / (2 * eps)
+        np.testing.assert_allclose(J[:, k], fd, rtol=1e-6, atol=1e-9)
+
+
+def test_matching_system_is_the_weighted_least_squares_of_its_rows():
+    from vsreplay.replay import robust
+
+    rng = np.random.default_rng(9)
+    Hn = np.array([[1.0, 0.02, 0.0], [0.01, 1.0, 0.05], [0.01, 0.0, 1.0]])
+    ps = rng.uniform(-1, 1, (50, 2))
+    normals = rng.normal(size=(50, 2))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offset = rng.normal(0, 0.5, 50)
+    offset[[3, 7]] = [40.0, np.nan]  # one gross outlier, one line without an edge
+    pp = rng.uniform(-1, 1, (10, 2))
+    res = rng.normal(0, 0.3, (10, 2))
+    A, b, inl = robust.matching_system(Hn, ps, normals, offset, 0.01, 4.685, 0.3, pp, res,
+                                       0.1, 0.5)
+    # the same system by hand: robust scales and Tukey weights written out
+    ok = np.isfinite(offset)
+    d = offset[ok]
+    scale = max(1.4826 * np.median(np.abs(d - np.median(d))), 0.3)
+    q = d / (4.685 * scale)
+    w = np.where(np.abs(q) < 1, (1 - q**2) ** 2, 0.0)
+    dist = np.linalg.norm(res, axis=1)
+    qp = dist / (4.685 * max(1.4826 * np.median(dist), 0.5))
+    wp = np.where(np.abs(qp) < 1, (1 - qp**2) ** 2, 0.0) * 0.1
+    ex, ey = np.tile([1.0, 0.0], (10, 1)), np.tile([0.0, 1.0], (10, 1))
+    J = np.vstack([robust.homography_rows(Hn, ps[ok], normals[ok]),
+                   robust.homography_rows(Hn, pp, ex), robust.homography_rows(Hn, pp, ey)])
+    W = np.concatenate([w, wp, wp])
+    r = np.concatenate([d, res[:, 0], res[:, 1]]) * 0.01
+    np.testing.assert_allclose(A, (J.T * W) @ J, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(b, (J.T * W) @ r, rtol=1e-12, atol=1e-15)
+    assert w[3] == 0.0  # the 40 px outlier is cut
+    assert inl == pytest.approx(np.sum(w > 0) / 50)
+
+
+@pytest.mark.parametrize("clockwise", [True, False])
+def test_curve_normals_of_an_ellipse_point_outwards(clockwise):
+    from vsreplay.replay import bspline, robust
+
+    a = np.linspace(0, 2 * np.pi, 128, endpoint=False) * (1 if clockwise else -1)
+    pts = np.column_stack([100 + 60 * np.cos(a), 80 + 25 * np.sin(a)])
+    sp = bspline.ClosedBSpline(32, 128)  # as the tracker samples its template
+    n = robust.curve_normals(sp.dB @ np.linalg.pinv(sp.B), pts)
+    exact = np.column_stack([25 * np.cos(a), 60 * np.sin(a)])  # gradient of the implicit form
+    exact /= np.linalg.norm(exact, axis=1, keepdims=True)
+    np.testing.assert_allclose(n, exact, atol=5e-4)  # unit vectors; 1.4e-4 measured

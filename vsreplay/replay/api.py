@@ -75,5 +75,6 @@ def to_gray(image):
 
 def apply_homography(H, points):
     """Map (N, 2) px points through a 3x3 homography."""
-    h = np.column_stack([points, np.ones(len(points))]) @ np.asarray(H).T
+    H = np.asarray(H, dtype=np.float64)
+    h = np.asarray(points, dtype=np.float64) @ H[:, :2].T + H[:, 2]
     return h[:, :2] / h[:, 2:3]

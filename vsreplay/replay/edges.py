@@ -1,7 +1,7 @@
-"""1-D edge search along contour normals (seed paper II-B), vectorised over all normals.
+"""1-D edge search along contour normals (seed paper II-B), compiled with numba.
 
-Each measurement line is sampled with bilinear interpolation (one ``cv2.remap`` for
-all lines) and filtered with a derivative-of-Gaussian kernel; the edge is located to
+Each measurement line is sampled with exact bilinear interpolation (image border
+replicated) and filtered with a derivative-of-Gaussian kernel; the edge is located to
 sub-pixel precision by the centroid of the gradient around its peak. (The peak of
 the smoothed gradient is biased: bilinear interpolation of an anti-aliased step is
 a ramp of two slopes, and the peak leans to the steeper one -- 0.055 px for an edge
@@ -25,23 +25,68 @@ like the template's: ``exp(-(log r - log r_0)^2 / (2 * ratio_sigma^2))`` multipl
 the score. The ratio survives multiplicative shading (a shadow over both sides)
 but not a change of what lies beyond the edge -- an occluder sliding over the
 target has the target's interior on one side and itself on the other.
+
+Why compiled: the search runs 3-5 times a frame on ~128 lines of ~60 samples. As
+vectorised NumPy it was ~25 array calls of a few microseconds each, 0.5-0.9 ms a
+search; one loop over lines and samples takes a tenth of that
+(``bench/bench_tracker.py``). ``tests/edge_reference.py`` keeps the vectorised
+NumPy form as the reference the kernel is tested against.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-import cv2
+import numba
 import numpy as np
+
+_EMPTY1 = np.zeros(0)
+_EMPTY2 = np.zeros((0, 0))
 
 
 def dog_kernel(sigma, step):
     """Derivative-of-Gaussian taps for samples ``step`` px apart, normalised so that a unit
-    step edge gives a peak response of 1 (gray levels per gray level of step)."""
+    step edge gives a peak response of 1 (gray levels per gray level of step).
+
+    Returns
+    -------
+    ndarray, (2 half + 1,), float64
+        Correlation taps: ``g[j] = sum_k taps[k] * profile[j + k - half]``.
+    """
     half = int(np.ceil(3.5 * sigma / step))
     t = np.arange(-half, half + 1) * step
     g = np.exp(-0.5 * (t / sigma) ** 2)
     k = -t * g  # derivative of a Gaussian
     k = k / np.sum(k[t < 0])  # a unit step's response is the sum of one side's taps
-    return k[::-1].astype(np.float32)  # correlation kernel for cv2.filter2D
+    return k[::-1].copy()
+
+
+@numba.njit(cache=True)
+def _bilinear(gray, x, y):
+    """Bilinear interpolation of ``gray`` at ``(x, y)`` px (pixel centres at integers), the
+    border replicated."""
+    h, w = gray.shape
+    x = min(max(x, 0.0), w - 1.0)
+    y = min(max(y, 0.0), h - 1.0)
+    x0 = min(int(x), w - 2)
+    y0 = min(int(y), h - 2)
+    fx, fy = x - x0, y - y0
+    top = np.float64(gray[y0, x0]) * (1.0 - fx) + np.float64(gray[y0, x0 + 1]) * fx
+    bottom = np.float64(gray[y0 + 1, x0]) * (1.0 - fx) + np.float64(gray[y0 + 1, x0 + 1]) * fx
+    return top * (1.0 - fy) + bottom * fy
+
+
+@numba.njit(cache=True)
+def _sample_lines(gray, points, normals, offsets):
+    n, m = len(points), len(offsets)
+    h, w = gray.shape
+    prof = np.empty((n, m))
+    inside = np.empty((n, m), np.bool_)
+    for i in range(n):
+        for j in range(m):
+            x = points[i, 0] + offsets[j] * normals[i, 0]
+            y = points[i, 1] + offsets[j] * normals[i, 1]
+            prof[i, j] = _bilinear(gray, x, y)
+            inside[i, j] = (x >= 1.0) and (x <= w - 2.0) and (y >= 1.0) and (y <= h - 2.0)
+    return prof, inside
 
 
 def sample_lines(gray, points, normals, offsets):
@@ -49,7 +94,7 @@ def sample_lines(gray, points, normals, offsets):
 
     Parameters
     ----------
-    gray : ndarray, (H, W), float32
+    gray : ndarray, (H, W), uint8 or float32
     points : ndarray, (N, 2), px
         Line centres.
     normals : ndarray, (N, 2)
@@ -59,16 +104,163 @@ def sample_lines(gray, points, normals, offsets):
 
     Returns
     -------
-    profiles : ndarray, (N, M), float32
+    profiles : ndarray, (N, M), float64
     inside : ndarray, (N, M), bool
         Whether each sample lies on the image (at least one pixel from the border).
     """
-    mx = (points[:, 0:1] + offsets[None, :] * normals[:, 0:1]).astype(np.float32)
-    my = (points[:, 1:2] + offsets[None, :] * normals[:, 1:2]).astype(np.float32)
-    prof = cv2.remap(gray, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return _sample_lines(_image(gray), _f64(points), _f64(normals), _f64(offsets))
+
+
+@numba.njit(cache=True, fastmath=True)
+def _filter_row(prof, taps, out):
+    """Correlate one profile with ``taps`` (border replicated) into ``out``; the interior,
+    where no tap needs the border, runs as a plain dot product (vectorised)."""
+    m, k = len(prof), len(taps)
+    pad = k // 2
+    for j in range(m):
+        if j < pad or j >= m - pad:
+            s = 0.0
+            for q in range(k):
+                s += taps[q] * prof[min(max(j + q - pad, 0), m - 1)]
+            out[j] = s
+        else:
+            s = 0.0
+            for q in range(k):
+                s += taps[q] * prof[j + q - pad]
+            out[j] = s
+
+
+@numba.njit(cache=True)
+def _ncc(prof, c, template):
+    """NCC of ``template`` (L,) with the window of ``prof`` centred at ``c`` (0 where the
+    window does not fit)."""
+    n = len(template)
+    h = n // 2
+    if c - h < 0 or c + h >= len(prof):
+        return 0.0
+    ma = 0.0
+    mb = 0.0
+    for q in range(n):
+        ma += prof[c - h + q]
+        mb += template[q]
+    ma /= n
+    mb /= n
+    ab = 0.0
+    aa = 0.0
+    bb = 0.0
+    for q in range(n):
+        a = prof[c - h + q] - ma
+        b = template[q] - mb
+        ab += a * b
+        aa += a * a
+        bb += b * b
+    return ab / max(np.sqrt(aa * bb), 1e-6)
+
+
+@numba.njit(cache=True)
+def _log_ratio(prof, c, w):
+    """log(mean beyond / mean before) over ``w`` samples each side of sample ``c``."""
+    m = len(prof)
+    before = 0.0
+    nb = 0
+    for j in range(max(c - w, 0), min(c, m)):
+        before += prof[j]
+        nb += 1
+    beyond = 0.0
+    na = 0
+    for j in range(min(c + 1, m), min(c + 1 + w, m)):
+        beyond += prof[j]
+        na += 1
+    return np.log((beyond / max(na, 1) + 1.0) / (before / max(nb, 1) + 1.0))
+
+
+@numba.njit(cache=True)
+def _centroid(p, t, j, step, sigma, iterations):
+    """Sub-pixel edge on one line: a parabola through the peak ``j``, then the centroid of
+    the positive gradient within ``2.5 sigma`` of it (fractional weights at the window's
+    ends), ``iterations`` times."""
+    m = len(t)
+    jj = min(max(j, 1), m - 2)
+    a, b, c = p[jj - 1], p[jj], p[jj + 1]
+    den = a - 2.0 * b + c
+    frac = 0.5 * (a - c) / den if den < 0 else 0.0
+    t0 = t[jj] + step * min(max(frac, -0.5), 0.5)
+    radius = 2.5 * sigma
+    reach = int(np.ceil(radius / step)) + 2
+    lo, hi = max(jj - reach, 0), min(jj + reach + 1, m)
+    for _ in range(iterations):
+        total = 0.0
+        moment = 0.0
+        for q in range(lo, hi):
+            w = min(max((radius - abs(t[q] - t0)) / step + 0.5, 0.0), 1.0)
+            g = max(p[q], 0.0) * w
+            total += g
+            moment += g * t[q]
+        if total > 0:
+            t0 = moment / max(total, 1e-12)
+    return t0
+
+
+@numba.njit(cache=True)
+def _search(gray, points, normals, half, t, taps, polarity, sigma_prior, templates,
+            log_ratios, threshold, ratio_sigma, side_w, step, sigma):
+    """The whole search (see :meth:`EdgeSearch.search`); empty optional arrays mean "not
+    given"."""
+    n, m = len(points), len(t)
     h, w = gray.shape
-    inside = (mx >= 1) & (mx <= w - 2) & (my >= 1) & (my <= h - 2)
-    return prof, inside
+    offset = np.full(n, np.nan)
+    strength = np.zeros(n)
+    prof = np.empty(m)
+    inside = np.empty(m, np.bool_)
+    g = np.empty(m)
+    for i in range(n):
+        for j in range(m):
+            x = points[i, 0] + t[j] * normals[i, 0]
+            y = points[i, 1] + t[j] * normals[i, 1]
+            prof[j] = _bilinear(gray, x, y)
+            inside[j] = (x >= 1.0) and (x <= w - 2.0) and (y >= 1.0) and (y <= h - 2.0)
+        _filter_row(prof, taps, g)
+        for j in range(m):
+            g[j] = g[j] * polarity[i] if len(polarity) else abs(g[j])
+        best, best_j = 0.0, -1
+        for j in range(1, m - 1):
+            if not (g[j] > g[j - 1] and g[j] >= g[j + 1] and g[j] > threshold and inside[j]
+                    and abs(t[j]) <= half[i]):
+                continue
+            score = g[j]
+            if len(sigma_prior):
+                score *= np.exp(-0.5 * (t[j] / sigma_prior[i]) ** 2)
+            if templates.shape[0]:
+                score *= max(_ncc(prof, j, templates[i]), 0.0) ** 4
+            if len(log_ratios):
+                d = (_log_ratio(prof, j, side_w) - log_ratios[i]) / ratio_sigma
+                score *= np.exp(-0.5 * d * d)
+            if score > best:
+                best, best_j = score, j
+        if best_j >= 0:
+            offset[i] = _centroid(g, t, best_j, step, sigma, 3)
+            strength[i] = g[best_j]
+    return offset, strength
+
+
+def _f64(a):
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _image(gray):
+    """The image as a C-contiguous 2-D uint8 or float32 array (the kernels are compiled
+    for both; a uint8 image is read as is, without a float copy)."""
+    gray = np.asarray(gray)
+    if gray.dtype != np.uint8:
+        gray = gray.astype(np.float32, copy=False)
+    gray = np.ascontiguousarray(gray)
+    if gray.ndim != 2 or min(gray.shape) < 2:
+        raise ValueError(f"gray: expected a 2-D image of at least 2x2, got shape {gray.shape}")
+    return gray
+
+
+def _per_line(value, n):
+    return _f64(np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)))
 
 
 @dataclass
@@ -84,19 +276,30 @@ class EdgeSearch:
     threshold : float
         Smallest gradient magnitude that counts as an edge, gray levels per unit
         step (the kernel is normalised to the step height).
+    profile_half_px : float
+        Half-width of a recorded edge profile, px.
+    side_px : float
+        Length each side of an edge over which the intensity ratio is taken, px.
+    ratio_sigma : float
+        Tolerance of the log intensity ratio (dimensionless).
     """
 
     sigma: float = 1.2
     step: float = 0.5
     threshold: float = 8.0
+    profile_half_px: float = 4.0
+    side_px: float = 3.0
+    ratio_sigma: float = 0.25
+    _taps: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
-        self._kernel = dog_kernel(self.sigma, self.step)[None, :]
-        self._pad = self._kernel.shape[1] // 2
+        self._taps = dog_kernel(self.sigma, self.step)
+        self._pad = len(self._taps) // 2
+        self._side_w = max(1, round(self.side_px / self.step))
 
     def offsets(self, half_length):
-        """Sample positions for lines reaching ``half_length`` px each way (plus the
-        kernel's support)."""
+        """Sample positions (M,) px for lines reaching ``half_length`` px each way (plus
+        the kernel's support)."""
         n = int(np.ceil(half_length / self.step)) + self._pad + 1
         return np.arange(-n, n + 1) * self.step
 
@@ -104,19 +307,16 @@ class EdgeSearch:
         """Derivative of Gaussian along each line: ``(offsets (M,), g (N, M), inside (N, M))``."""
         t = self.offsets(half_length)
         prof, inside = sample_lines(gray, points, normals, t)
-        g = cv2.filter2D(prof, -1, self._kernel, borderType=cv2.BORDER_REPLICATE)
+        g = np.empty_like(prof)
+        for row, out in zip(prof, g, strict=True):
+            _filter_row(row, self._taps, out)
         return t, g, inside
-
-    profile_half_px: float = 4.0
-    side_px: float = 3.0
-    ratio_sigma: float = 0.25
 
     def log_ratios(self, gray, points, normals):
         """log(mean beyond / mean before) across the edges at ``points``, shape (N,)."""
         t = self.offsets(self.side_px + self.step)
         prof, _ = sample_lines(gray, points, normals, t)
-        rows = np.arange(len(points))
-        return self._log_ratio_at(prof, rows, np.full(len(points), len(t) // 2))
+        return np.array([_log_ratio(row, len(t) // 2, self._side_w) for row in prof])
 
     def profile_offsets(self):
         """Positions (L,) px of a recorded edge profile, centred on the edge."""
@@ -125,36 +325,7 @@ class EdgeSearch:
 
     def profiles(self, gray, points, normals):
         """Intensity profiles (N, L) across the edges at ``points`` (for :meth:`search`)."""
-        prof, _ = sample_lines(gray, points, normals, self.profile_offsets())
-        return prof
-
-    def _ncc_at(self, prof, templates, r, c):
-        """NCC (K,) of row ``r``'s template with the window of ``prof`` centred at ``c``
-        (0 where the window does not fit)."""
-        L = templates.shape[1]
-        h = L // 2
-        ok = (c - h >= 0) & (c + h < prof.shape[1])
-        out = np.zeros(len(r))
-        if not ok.any():
-            return out
-        win = np.lib.stride_tricks.sliding_window_view(prof, L, axis=1)[r[ok], c[ok] - h]
-        a = win - win.mean(axis=1, keepdims=True)
-        b = templates[r[ok]] - templates[r[ok]].mean(axis=1, keepdims=True)
-        den = np.sqrt(np.sum(a * a, axis=1) * np.sum(b * b, axis=1))
-        out[ok] = np.sum(a * b, axis=1) / np.maximum(den, 1e-6)
-        return out
-
-    def _log_ratio_at(self, prof, r, c):
-        """log(mean beyond / mean before) over ``side_px`` around samples ``(r, c)``, (K,)."""
-        w = max(1, round(self.side_px / self.step))
-        M = prof.shape[1]
-        cs = np.concatenate([np.zeros((prof.shape[0], 1)), np.cumsum(prof, axis=1,
-                                                                    dtype=np.float64)], axis=1)
-        lo_a, lo_b = np.clip(c - w, 0, M), np.clip(c, 0, M)
-        hi_a, hi_b = np.clip(c + 1, 0, M), np.clip(c + 1 + w, 0, M)
-        before = (cs[r, lo_b] - cs[r, lo_a]) / np.maximum(lo_b - lo_a, 1)
-        beyond = (cs[r, hi_b] - cs[r, hi_a]) / np.maximum(hi_b - hi_a, 1)
-        return np.log((beyond + 1.0) / (before + 1.0))
+        return sample_lines(gray, points, normals, self.profile_offsets())[0]
 
     def search(self, gray, points, normals, half_length, polarity=None, sigma_prior=None,
                templates=None, log_ratios=None):
@@ -162,7 +333,7 @@ class EdgeSearch:
 
         Parameters
         ----------
-        gray : ndarray, (H, W), float32
+        gray : ndarray, (H, W), uint8 or float32
         points, normals : ndarray, (N, 2)
         half_length : ndarray (N,) or float, px
             How far to look on each side of each point.
@@ -182,56 +353,15 @@ class EdgeSearch:
         strength : ndarray, (N,)
             Its gradient magnitude (0 if none).
         """
-        half = np.broadcast_to(np.asarray(half_length, dtype=np.float64), (len(points),))
+        n = len(points)
+        half = _per_line(half_length, n)
         t = self.offsets(float(half.max()) + (self.profile_half_px if templates is not None
                                                else 0.0))
-        prof, inside = sample_lines(gray, points, normals, t)
-        g = cv2.filter2D(prof, -1, self._kernel, borderType=cv2.BORDER_REPLICATE)
-        p = g if polarity is None else g * polarity[:, None]
-        if polarity is None:
-            p = np.abs(g)
-        peak = np.zeros_like(p, dtype=bool)
-        peak[:, 1:-1] = (p[:, 1:-1] > p[:, :-2]) & (p[:, 1:-1] >= p[:, 2:])
-        peak &= (p > self.threshold) & inside & (np.abs(t)[None, :] <= half[:, None])
-        r, c = np.nonzero(peak)  # candidates only: the likeness terms cost per sample
-        score_k = p[r, c].astype(np.float64)
-        if sigma_prior is not None:
-            s = np.broadcast_to(np.asarray(sigma_prior, dtype=np.float64), (len(points),))
-            score_k *= np.exp(-0.5 * (t[c] / s[r]) ** 2)
-        if templates is not None:
-            score_k *= np.clip(self._ncc_at(prof, templates, r, c), 0.0, None) ** 4
-        if log_ratios is not None:
-            score_k *= np.exp(-0.5 * ((self._log_ratio_at(prof, r, c) - log_ratios[r])
-                                      / self.ratio_sigma) ** 2)
-        score = np.zeros(p.shape)
-        score[r, c] = score_k
-        j = np.argmax(score, axis=1)
-        rows = np.arange(len(points))
-        found = score[rows, j] > 0
-        offset = np.where(found, self._centroid(p, t, j), np.nan)
-        return offset, np.where(found, p[rows, j], 0.0)
-
-    def _centroid(self, p, t, j, iterations=3):
-        """Sub-pixel edge: start from a parabola through the peak ``j`` of each row, then
-        move to the centroid of the positive gradient within ``2.5 sigma`` (fractional
-        weights at the window's ends), a few times."""
-        rows = np.arange(len(p))
-        jj = np.clip(j, 1, len(t) - 2)
-        a, b, c = p[rows, jj - 1], p[rows, jj], p[rows, jj + 1]
-        den = a - 2 * b + c
-        with np.errstate(divide="ignore", invalid="ignore"):
-            frac = np.where(den < 0, 0.5 * (a - c) / den, 0.0)
-        t0 = t[jj] + self.step * np.clip(frac, -0.5, 0.5)
-        radius = 2.5 * self.sigma
-        # only the samples that can fall in the window: +-(radius + a step) around j
-        k = np.arange(-int(np.ceil(radius / self.step)) - 2, int(np.ceil(radius / self.step)) + 3)
-        idx = np.clip(jj[:, None] + k[None, :], 0, len(t) - 1)
-        inside = (jj[:, None] + k[None, :] >= 0) & (jj[:, None] + k[None, :] < len(t))
-        pos = np.clip(np.take_along_axis(p, idx, axis=1), 0.0, None) * inside
-        tw = t[idx]
-        for _ in range(iterations):
-            w = np.clip((radius - np.abs(tw - t0[:, None])) / self.step + 0.5, 0.0, 1.0)
-            gw = pos * w
-            total = gw.sum(axis=1)
-            t0 = np.where(total > 0, np.sum(gw * tw, axis=1) / np.maximum(total, 1e-12), t0)
-        return t0
+        return _search(
+            _image(gray), _f64(points), _f64(normals), half, t, self._taps,
+            _EMPTY1 if polarity is None else _per_line(polarity, n),
+            _EMPTY1 if sigma_prior is None else _per_line(sigma_prior, n),
+            _EMPTY2 if templates is None else _f64(templates),
+            _EMPTY1 if log_ratios is None else _per_line(log_ratios, n),
+            float(self.threshold), float(self.ratio_sigma), int(self._side_w),
+            float(self.step), float(self.sigma))

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from vsreplay.replay import bspline, kalman
+from vsreplay.replay import bspline, kalman, robust
 from vsreplay.replay.api import LOST, TRACKING, TrackStep, apply_homography, to_gray
 from vsreplay.replay.edges import EdgeSearch
 
@@ -76,6 +76,7 @@ class ShapeTrackerConfig:
     point_min_distance_px: float = 8.0
     point_erode_px: int = 6
     point_fb_px: float = 0.0
+    flow_margin_px: float = 48.0
     point_weight: float = 0.1
     point_drop_px: float = 3.0
     coarse_motion: bool = True
@@ -107,11 +108,6 @@ def homography_from_points(src, dst):
     h = np.linalg.eigh(A.T @ A)[1][:, 0].reshape(3, 3)  # the smallest right singular vector
     H = np.linalg.inv(Td) @ h @ Ts
     return H / H[2, 2]
-
-
-def _tukey(r, c):
-    w = (1.0 - (r / c) ** 2) ** 2
-    return np.where(np.abs(r) < c, w, 0.0)
 
 
 class ShapeTracker:
@@ -153,6 +149,8 @@ class ShapeTracker:
         # tangents of the least-squares B-spline through any point set, in one product
         self._tangent_op = self.spline.dB @ np.linalg.pinv(self.spline.B)
         self.J = bspline.point_jacobian(self.centred)  # (M, 2, 6)
+        self._affine_fit_op = np.linalg.pinv(np.column_stack([self.centred,
+                                                              np.ones(len(self.centred))]))
         gray = self._gray(image)
         normals = self._normals(self.template)
         self.polarity = self._polarity(gray, self.template, normals)
@@ -165,27 +163,22 @@ class ShapeTracker:
                      * 2)
         self.kf = kalman.KalmanFilter(np.zeros(12), P0, self.F, self.Q)
         self.lost = False
-        self._prev_gray, self._prev_g8 = gray, self._g8
+        self._prev_g8 = self._g8
         self.pt_template = np.zeros((0, 2))
         self.pt_cur = np.zeros((0, 2))
         if self.cfg.points:
             self._detect_points(gray, np.eye(3))
 
     def _gray(self, image):
-        """The image as float32 gray for the edge search; the uint8 gray it came from is
-        kept in ``self._g8`` for the point tracker."""
+        """The image as uint8 gray (the edge search reads it as is), also kept in
+        ``self._g8`` for the point tracker."""
         self._g8 = to_gray(image)
-        return self._g8.astype(np.float32)
+        return self._g8
 
     def _normals(self, points):
         """Unit normals (M, 2) of the closed curve through ``points`` (its B-spline fit),
         oriented outwards."""
-        t = self._tangent_op @ points
-        n = np.column_stack([t[:, 1], -t[:, 0]])
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-        area2 = np.sum(points[:, 0] * np.roll(points[:, 1], -1)
-                       - np.roll(points[:, 0], -1) * points[:, 1])
-        return n if area2 > 0 else -n  # image y is down: positive area = clockwise seen
+        return robust.curve_normals(self._tangent_op, np.ascontiguousarray(points))
 
     def _polarity(self, gray, points, normals):
         """Sign of the intensity gradient along each outward normal at the template."""
@@ -205,12 +198,11 @@ class ShapeTracker:
         gray = self._gray(image)
         x_prev = self.kf.x[:6].copy()
         self.kf.predict()
-        moved_points = self.cfg.points and self._flow_points(gray)
-        if moved_points:
-            self._points_update(x_prev)
+        if self.cfg.points and self._flow_points(x_prev):
+            self._points_update()
         elif self.cfg.coarse_motion:
             self._coarse_update(gray, x_prev)
-        self._prev_gray, self._prev_g8 = gray, self._g8
+        self._prev_g8 = self._g8
         t1 = time.perf_counter()
         timings["predict_ms"] = 1e3 * (t1 - t0)
         predicted, carried = self._contour(self.kf.x[:6], x_prev)
@@ -226,9 +218,8 @@ class ShapeTracker:
         timings["update_ms"] = 1e3 * (t3 - t2)
         iterations, inliers = 0, 0.0
         if enough:
-            start, _ = self._contour(self.kf.x[:6], x_prev)
-            H_img, iterations, inliers = self._match(gray, homography_from_points(
-                self.template, start))
+            H_img, iterations, inliers = self._match(
+                gray, self._affine_increment(self.kf.x[:6], x_prev) @ self.H)
             matched = apply_homography(H_img, self.template)
             self._reset_state(matched)
             self.H = H_img
@@ -253,10 +244,24 @@ class ShapeTracker:
         template was, to the centred template; the covariance is the step's."""
         idx = np.round(np.linspace(0, len(true_contour_px), self.cfg.n_samples,
                                    endpoint=False)).astype(int) % len(true_contour_px)
-        A, t = bspline.fit_affine(self.centred, np.asarray(true_contour_px)[idx])
-        e = self.kf.x[:6] - bspline.shape_vector(A, t - self.centre)
+        e = self.kf.x[:6] - self._shape_of(np.asarray(true_contour_px, dtype=np.float64)[idx])
         P = step.covariance
         return float(e @ np.linalg.solve(P, e)), 6
+
+    def _affine_increment(self, X, X_prev):
+        """The image map (3, 3) that takes the contour of ``X_prev`` to that of ``X``:
+        ``p -> A A_prev^-1 (p - c - t_prev) + c + t`` with ``c`` the template centre.
+
+        The matching starts from it composed with the last homography: the updated
+        contour (the carried remainder included) is exactly that homography's image of
+        the template, with no point fit."""
+        A, t = bspline.affine_of(X)
+        A0, t0 = bspline.affine_of(X_prev)
+        R = A @ np.linalg.inv(A0)
+        M = np.eye(3)
+        M[:2, :2] = R
+        M[:2, 2] = self.centre + t - R @ (self.centre + t0)
+        return M
 
     def _contour(self, X, X_prev):
         """Contour points (M, 2) for shape vector ``X`` and the perspective remainder they
@@ -270,8 +275,8 @@ class ShapeTracker:
         """Edge measurements along the normals: (z (M,), H (M, 12), valid (M,))."""
         c = self.cfg
         Pxx = self.kf.P[:6, :6]
-        Hn = np.einsum("mk,mkj->mj", normals, self.J)  # n^T dr/dX, (M, 6)
-        var = np.einsum("mj,jk,mk->m", Hn, Pxx, Hn)
+        Hn = normals[:, 0:1] * self.J[:, 0] + normals[:, 1:2] * self.J[:, 1]  # n^T dr/dX (M, 6)
+        var = np.sum((Hn @ Pxx) * Hn, axis=1)
         sigma = np.sqrt(var + c.measurement_sigma_px ** 2)
         half = np.clip(3.0 * sigma, c.min_half_length_px, c.max_half_length_px)
         offset, _ = self.edges.search(gray, predicted, normals, half, self.polarity,
@@ -319,34 +324,53 @@ class ShapeTracker:
         self.pt_cur = np.vstack([self.pt_cur, q])
         self.pt_template = np.vstack([self.pt_template, p])
 
-    def _flow_points(self, gray):
-        """Lucas-Kanade flow of the interior points with a forward-backward check; True
-        when at least 8 survive."""
+    def _flow_points(self, x_prev):
+        """Lucas-Kanade flow of the interior points (an optional forward-backward check);
+        True when at least 8 survive.
+
+        The flow starts from where the predicted shape vector puts each point and runs on
+        the part of the images around the points only: the image pyramids LK builds cost
+        in proportion to their area (0.7 ms for 640x480, most of the whole flow)."""
         c = self.cfg
         if len(self.pt_cur) < 8:
             return False
-        a, b = self._prev_g8, self._g8
-        p0 = self.pt_cur.astype(np.float32).reshape(-1, 1, 2)
+        A, t = bspline.affine_of(self.kf.x[:6])
+        A0, t0 = bspline.affine_of(x_prev)
+        guess = (self.pt_cur - self.centre - t0) @ (A @ np.linalg.inv(A0)).T + self.centre + t
+        h, w = self._g8.shape
+        both = np.vstack([self.pt_cur, guess])
+        x0, y0 = np.clip(np.floor(both.min(axis=0) - c.flow_margin_px), 0, [w, h]).astype(int)
+        x1, y1 = np.clip(np.ceil(both.max(axis=0) + c.flow_margin_px), 0, [w, h]).astype(int)
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            return False
+        a = self._prev_g8[y0:y1, x0:x1]
+        b = self._g8[y0:y1, x0:x1]
+        origin = np.array([x0, y0], np.float64)
+        p0 = (self.pt_cur - origin).astype(np.float32).reshape(-1, 1, 2)
+        p1 = (guess - origin).astype(np.float32).reshape(-1, 1, 2)
         lk = {"winSize": (15, 15), "maxLevel": 3,
               "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)}
-        p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, **lk)
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, p1, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+                                              **lk)
         ok = st1.ravel() == 1
         if c.point_fb_px > 0:  # forward-backward check
             p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **lk)
             fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1)
             ok &= (st2.ravel() == 1) & (fb < c.point_fb_px)
-        self.pt_cur = p1.reshape(-1, 2).astype(np.float64)[ok]
+        self.pt_cur = (p1.reshape(-1, 2).astype(np.float64) + origin)[ok]
         self.pt_template = self.pt_template[ok]
         return len(self.pt_cur) >= 8
 
-    def _points_update(self, x_prev):
-        """The points' homography (RANSAC) as a measurement of the whole shape vector."""
-        H, inl = cv2.findHomography(self.pt_template, self.pt_cur, cv2.RANSAC, 2.0)
+    def _points_update(self):
+        """The points' homography from the template (RANSAC) as a measurement of the
+        whole shape vector: the affine fit of the template contour it maps. (Template to
+        image, not frame to frame: an increment would carry the last frame's error on,
+        and under occlusion that drifts -- occlusion-sweep failed 0.9 times per 100
+        frames with a robust affine increment, never with this.)"""
+        H, inl = cv2.findHomography(self.pt_template, self.pt_cur, cv2.USAC_FAST, 2.0)
         if H is None or inl is None or inl.sum() < 8:
             return
-        contour = apply_homography(H, self.template)
-        A, t = bspline.fit_affine(self.centred, contour)
-        z = bspline.shape_vector(A, t - self.centre)
+        z = self._shape_of(apply_homography(H, self.template))
         Hm = np.zeros((6, 12))
         Hm[:, :6] = np.eye(6)
         var = np.array([1.0, 1.0, 1e-5, 1e-5, 1e-5, 1e-5])
@@ -377,10 +401,9 @@ class ShapeTracker:
         x1, y1 = np.minimum(pts.max(axis=0) + c.coarse_margin_px, [w, h]).astype(int)
         if x1 - x0 < 32 or y1 - y0 < 32:
             return
-        a = cv2.resize(self._prev_gray[y0:y1, x0:x1], None, fx=c.coarse_scale,
-                       fy=c.coarse_scale, interpolation=cv2.INTER_AREA)
-        b = cv2.resize(gray[y0:y1, x0:x1], None, fx=c.coarse_scale, fy=c.coarse_scale,
-                       interpolation=cv2.INTER_AREA)
+        a, b = (cv2.resize(g[y0:y1, x0:x1].astype(np.float32), None, fx=c.coarse_scale,
+                           fy=c.coarse_scale, interpolation=cv2.INTER_AREA)
+                for g in (self._prev_g8, gray))
         win = cv2.createHanningWindow(a.shape[::-1], cv2.CV_32F)
         (dx, dy), response = cv2.phaseCorrelate(a, b, win)
         if response < c.coarse_min_response:
@@ -404,8 +427,7 @@ class ShapeTracker:
             x_post, P_post, _, nis = kalman.update_information(x, P, z[keep], H[keep],
                                                                var[keep] / w[keep])
             r = z - H @ x_post
-            scale = max(1.4826 * np.median(np.abs(r - np.median(r))), c.measurement_sigma_px)
-            w = _tukey(r, c.tukey_c * scale)
+            w = robust.tukey(r, c.tukey_c * robust.mad_scale(r, c.measurement_sigma_px))
         self.kf.x, self.kf.P, self.kf.nis = x_post, P_post, nis
         return nis, int(keep.sum())
 
@@ -417,6 +439,9 @@ class ShapeTracker:
         Td = _normalizer(apply_homography(H0, self.template))
         Hn = Td @ H0 @ np.linalg.inv(Ts)
         Hn = Hn / Hn[2, 2]
+        use_points = c.points and len(self.pt_cur) >= 8
+        pp = apply_homography(Ts, self.pt_template) if use_points else np.zeros((0, 2))
+        res = np.zeros((0, 2))
         inliers = 0.0
         it = 0
         for it in range(1, c.match_iterations + 1):
@@ -425,22 +450,17 @@ class ShapeTracker:
             offset, _ = self.match_edges.search(gray, pts, normals, c.match_half_length_px,
                                                 self.polarity, templates=self.profiles,
                                                 log_ratios=self.log_ratios)
-            ok = np.isfinite(offset)
-            if ok.mean() < c.min_valid_fraction:
+            if np.isfinite(offset).mean() < c.min_valid_fraction:
                 return H0, it, 0.0
-            d = offset[ok]
-            scale = max(1.4826 * np.median(np.abs(d - np.median(d))), 0.3)
-            w = _tukey(d, c.tukey_c * scale)
-            inliers = float(np.sum(w > 0)) / len(offset)
-            rows_p, rows_n, rows_d, rows_w = ps[ok], normals[ok], d, w
-            if c.points and len(self.pt_cur) >= 8:
-                pp, pn, pd, pw = self._point_rows(H0, Ts)
-                rows_p = np.vstack([rows_p, pp])
-                rows_n = np.vstack([rows_n, pn])
-                rows_d = np.concatenate([rows_d, pd])
-                rows_w = np.concatenate([rows_w, pw])
-            step = self._gauss_newton(Hn, rows_p, rows_n, rows_d * Td[0, 0], rows_w)
-            Hn = Hn + step
+            if use_points:
+                res = self.pt_cur - apply_homography(H0, self.pt_template)
+            # edge rows with Tukey weights (MAD scale, >= 0.3 px); interior points as two
+            # rows each, their scale from the median distance to where H0 puts them
+            A, b, inliers = robust.matching_system(
+                Hn, ps, normals, offset, Td[0, 0], c.tukey_c, 0.3, pp, res, c.point_weight,
+                0.5)
+            dh = np.linalg.solve(A + 1e-9 * np.eye(8), b)
+            Hn = Hn + np.append(dh, 0.0).reshape(3, 3)
             Hn = Hn / Hn[2, 2]
             H0 = np.linalg.inv(Td) @ Hn @ Ts
             H0 = H0 / H0[2, 2]
@@ -449,42 +469,15 @@ class ShapeTracker:
                 break
         return H0, it, inliers
 
-    def _point_rows(self, H, Ts):
-        """Interior points as two normal-style rows each (x and y): normalised template
-        positions, unit directions, offsets to the tracked positions (px), Tukey weights."""
-        r = self.pt_cur - apply_homography(H, self.pt_template)
-        n = np.linalg.norm(r, axis=1)
-        scale = max(1.4826 * np.median(n), 0.5)
-        w = _tukey(n, self.cfg.tukey_c * scale) * self.cfg.point_weight
-        pp = apply_homography(Ts, self.pt_template)
-        ex = np.tile([1.0, 0.0], (len(pp), 1))
-        ey = np.tile([0.0, 1.0], (len(pp), 1))
-        return (np.vstack([pp, pp]), np.vstack([ex, ey]), np.concatenate([r[:, 0], r[:, 1]]),
-                np.concatenate([w, w]))
-
-    @staticmethod
-    def _gauss_newton(Hn, ps, normals, target, w):
-        """One weighted Gauss-Newton step of the 8 parameters of ``Hn`` (normalised coords)
-        moving each mapped point ``target`` along its normal (a point constraint is two
-        rows, along x and along y)."""
-        x, y = ps[:, 0], ps[:, 1]
-        den = Hn[2, 0] * x + Hn[2, 1] * y + 1.0
-        u = (Hn[0, 0] * x + Hn[0, 1] * y + Hn[0, 2]) / den
-        v = (Hn[1, 0] * x + Hn[1, 1] * y + Hn[1, 2]) / den
-        nx, ny = normals[:, 0], normals[:, 1]
-        J = np.column_stack([nx * x, nx * y, nx, ny * x, ny * y, ny,
-                             -(nx * u + ny * v) * x, -(nx * u + ny * v) * y]) / den[:, None]
-        JW = J.T * w
-        dh = np.linalg.solve(JW @ J + 1e-9 * np.eye(8), JW @ target)
-        step = np.zeros((3, 3))
-        step.flat[:8] = dh
-        return step
+    def _shape_of(self, contour):
+        """Shape vector (6,) of the least-squares affine fit of the template to ``contour``
+        (M, 2) px (one product with the fit's precomputed pseudo-inverse)."""
+        sol = self._affine_fit_op @ contour  # (3, 2): rows of A^T, then c + t
+        return bspline.shape_vector(sol[:2].T, sol[2] - self.centre)
 
     def _reset_state(self, matched):
         """Set the filter's shape vector to the affine part of the matched contour and keep
         the perspective remainder."""
-        A, t = bspline.fit_affine(self.centred, matched)
-        t = t - self.centre
-        self.kf.x[:6] = bspline.shape_vector(A, t)
+        self.kf.x[:6] = self._shape_of(matched)
+        A, t = bspline.affine_of(self.kf.x[:6])
         self.residual = matched - (self.centred @ A.T + self.centre + t)
-

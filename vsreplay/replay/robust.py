@@ -1,0 +1,143 @@
+"""Robust weights and Gauss-Newton normal equations of the contour tracker, compiled.
+
+The tracker's matching loop (seed paper II-C) solves, a few times a frame, an
+8-parameter homography from ~128 normal residuals and ~160 point rows. Written with
+NumPy arrays, each solve was ~30 calls of a few microseconds; these kernels do the
+arithmetic of one solve in three calls.
+"""
+
+import numba
+import numpy as np
+
+MAD_TO_SIGMA = 1.4826  # sigma of a Gaussian per median absolute deviation
+
+
+@numba.njit(cache=True)
+def mad_scale(r, floor):
+    """Robust standard deviation ``max(1.4826 * median(|r - median(r)|), floor)`` of
+    residuals ``r`` (K,), in their unit."""
+    if len(r) == 0:
+        return floor
+    return max(MAD_TO_SIGMA * np.median(np.abs(r - np.median(r))), floor)
+
+
+@numba.njit(cache=True)
+def tukey(r, cut):
+    """Tukey biweight ``(1 - (r/cut)^2)^2`` inside ``|r| < cut``, 0 beyond; (K,)."""
+    w = np.zeros(len(r))
+    for i in range(len(r)):
+        if abs(r[i]) < cut:
+            q = r[i] / cut
+            w[i] = (1.0 - q * q) ** 2
+    return w
+
+
+@numba.njit(cache=True)
+def homography_rows(Hn, ps, normals):
+    """Jacobian rows (K, 8) of ``n . h(p)`` with respect to the first eight entries of
+    ``Hn`` (row-major, ``Hn[2, 2] = 1`` held), where ``h(p)`` maps the points ``ps``
+    (K, 2) through ``Hn`` and ``n`` are the directions ``normals`` (K, 2)."""
+    k = len(ps)
+    J = np.empty((k, 8))
+    for i in range(k):
+        x, y = ps[i, 0], ps[i, 1]
+        den = Hn[2, 0] * x + Hn[2, 1] * y + 1.0
+        u = (Hn[0, 0] * x + Hn[0, 1] * y + Hn[0, 2]) / den
+        v = (Hn[1, 0] * x + Hn[1, 1] * y + Hn[1, 2]) / den
+        nx, ny = normals[i, 0] / den, normals[i, 1] / den
+        nuv = nx * u + ny * v
+        J[i, 0], J[i, 1], J[i, 2] = nx * x, nx * y, nx
+        J[i, 3], J[i, 4], J[i, 5] = ny * x, ny * y, ny
+        J[i, 6], J[i, 7] = -nuv * x, -nuv * y
+    return J
+
+
+@numba.njit(cache=True)
+def _accumulate(A, b, J, target, w):
+    for i in range(len(target)):
+        if w[i] == 0.0:
+            continue
+        for r in range(8):
+            wr = w[i] * J[i, r]
+            b[r] += wr * target[i]
+            for c in range(r, 8):
+                A[r, c] += wr * J[i, c]
+
+
+@numba.njit(cache=True)
+def matching_system(Hn, ps, normals, offset_px, px_to_norm, tukey_c, floor_px,
+                    pp, point_res_px, point_weight, point_floor_px):
+    """Normal equations of one robust matching step (edge rows and interior points).
+
+    Parameters
+    ----------
+    Hn : ndarray, (3, 3)
+        Current homography in normalised coordinates.
+    ps : ndarray, (M, 2)
+        Template samples, normalised.
+    normals : ndarray, (M, 2)
+        Unit normals at the mapped samples.
+    offset_px : ndarray, (M,), px
+        Edge found along each normal (NaN: none).
+    px_to_norm : float
+        Scale of the image normalisation (normalised units per px).
+    tukey_c : float
+        Tukey cut in robust standard deviations.
+    floor_px, point_floor_px : float, px
+        Smallest robust scale of the edge offsets and of the point distances.
+    pp : ndarray, (P, 2)
+        Interior points' template positions, normalised (P may be 0).
+    point_res_px : ndarray, (P, 2), px
+        Tracked minus mapped position of each point.
+    point_weight : float
+        Weight of a point row relative to an edge row.
+
+    Returns
+    -------
+    A : ndarray, (8, 8)
+    b : ndarray, (8,)
+        ``dh = A^-1 b`` is the Gauss-Newton step of ``Hn``'s first eight entries.
+    inliers : float
+        Fraction of all M lines whose edge kept a weight.
+    """
+    ok = np.isfinite(offset_px)
+    d = offset_px[ok]
+    w = tukey(d, tukey_c * mad_scale(d, floor_px))
+    A = np.zeros((8, 8))
+    b = np.zeros(8)
+    _accumulate(A, b, homography_rows(Hn, ps[ok], normals[ok]), d * px_to_norm, w)
+    inliers = np.sum(w > 0) / len(offset_px)
+    if len(pp):
+        dist = np.sqrt(point_res_px[:, 0] ** 2 + point_res_px[:, 1] ** 2)
+        scale = max(MAD_TO_SIGMA * np.median(dist), point_floor_px)
+        wp = tukey(dist, tukey_c * scale) * point_weight
+        for axis in range(2):  # two rows a point: along x and along y
+            e = np.zeros((len(pp), 2))
+            e[:, axis] = 1.0
+            _accumulate(A, b, homography_rows(Hn, pp, e), point_res_px[:, axis] * px_to_norm,
+                        wp)
+    for r in range(8):
+        for c in range(r):
+            A[r, c] = A[c, r]
+    return A, b, inliers
+
+
+@numba.njit(cache=True)
+def curve_normals(tangent_op, points):
+    """Unit normals (M, 2) of a closed curve through ``points`` (M, 2), from its tangents
+    ``tangent_op @ points``; oriented outwards (to the left of the tangent when the
+    polygon's signed area, image y down, is positive)."""
+    t = tangent_op @ points
+    m = len(points)
+    area2 = 0.0
+    for i in range(m):
+        j = (i + 1) % m
+        area2 += points[i, 0] * points[j, 1] - points[j, 0] * points[i, 1]
+    sign = 1.0 if area2 > 0 else -1.0
+    n = np.empty((m, 2))
+    for i in range(m):
+        s = sign / np.sqrt(t[i, 0] ** 2 + t[i, 1] ** 2)
+        n[i, 0] = t[i, 1] * s
+        n[i, 1] = -t[i, 0] * s
+    return n
+
