@@ -112,22 +112,23 @@ def sample_lines(gray, points, normals, offsets):
 
 
 @numba.njit(cache=True, fastmath=True)
-def _filter_row(prof, taps, out):
-    """Correlate one profile with ``taps`` (border replicated) into ``out``; the interior,
-    where no tap needs the border, runs as a plain dot product (vectorised)."""
+def _filter_row(prof, taps, out, lo=0, hi=-1):
+    """Correlate one profile with ``taps`` (border replicated) into ``out[lo:hi + 1]``
+    (``hi = -1``: to the end); the interior, where no tap needs the border, runs as a
+    plain dot product (vectorised)."""
     m, k = len(prof), len(taps)
     pad = k // 2
-    for j in range(m):
+    if hi < 0:
+        hi = m - 1
+    for j in range(lo, hi + 1):
+        s = 0.0
         if j < pad or j >= m - pad:
-            s = 0.0
             for q in range(k):
                 s += taps[q] * prof[min(max(j + q - pad, 0), m - 1)]
-            out[j] = s
         else:
-            s = 0.0
             for q in range(k):
                 s += taps[q] * prof[j + q - pad]
-            out[j] = s
+        out[j] = s
 
 
 @numba.njit(cache=True)
@@ -213,17 +214,27 @@ def _search(gray, points, normals, half, t, taps, polarity, sigma_prior, templat
     prof = np.empty(m)
     inside = np.empty(m, np.bool_)
     g = np.empty(m)
+    pad = len(taps) // 2
+    reach = int(np.ceil(2.5 * sigma / step)) + 3  # the centroid's window, and a sample
     for i in range(n):
-        for j in range(m):
+        # only what line i needs: its gradient within `reach` of |t| <= half[i] (all
+        # that a candidate, its parabola and its centroid read), and the samples under
+        # those taps -- which include every template and ratio window
+        lo, hi = 0, m - 1
+        while lo < hi and t[lo] < -half[i] - reach * step:
+            lo += 1
+        while hi > lo and t[hi] > half[i] + reach * step:
+            hi -= 1
+        for j in range(max(lo - pad, 0), min(hi + pad, m - 1) + 1):
             x = points[i, 0] + t[j] * normals[i, 0]
             y = points[i, 1] + t[j] * normals[i, 1]
             prof[j] = _bilinear(gray, x, y)
             inside[j] = (x >= 1.0) and (x <= w - 2.0) and (y >= 1.0) and (y <= h - 2.0)
-        _filter_row(prof, taps, g)
-        for j in range(m):
+        _filter_row(prof, taps, g, lo, hi)
+        for j in range(lo, hi + 1):
             g[j] = g[j] * polarity[i] if len(polarity) else abs(g[j])
         best, best_j = 0.0, -1
-        for j in range(1, m - 1):
+        for j in range(max(lo, 1), min(hi, m - 2) + 1):
             if not (g[j] > g[j - 1] and g[j] >= g[j + 1] and g[j] > threshold and inside[j]
                     and abs(t[j]) <= half[i]):
                 continue

@@ -10,7 +10,10 @@ variance is 1 (scale ``nu`` by the RMS wanted). ``beta`` is a damping rate (1/s)
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
+
+from vsreplay.replay import robust
 
 
 def ar2_coefficients(beta, omega, tau):
@@ -99,15 +102,62 @@ def update_information(x, P, z, H, r):
     """The same update as :func:`update` for independent measurements (diagonal ``R =
     diag(r)``) in information form: O(n^3 + m n^2) instead of O(m^3), for many scalar
     measurements of a small state (the contour tracker's normals). Same returns."""
-    w = 1.0 / np.asarray(r, dtype=np.float64)
+    f = np.ascontiguousarray
+    x_post, P_post, v, nis = _update_information(
+        f(x, dtype=np.float64), f(P, dtype=np.float64), f(z, dtype=np.float64),
+        f(H, dtype=np.float64), f(r, dtype=np.float64))
+    return x_post, P_post, v, float(nis)
+
+
+@numba.njit(cache=True)
+def _update_information(x, P, z, H, r):
+    # compiled: the tracker runs it four times a frame on a 12-D state, where NumPy's
+    # per-call overhead was most of its cost
+    w = 1.0 / r
     v = z - H @ x
     HtW = H.T * w  # (n, m)
     P_post = np.linalg.inv(np.linalg.inv(P) + HtW @ H)
     P_post = 0.5 * (P_post + P_post.T)
     g = HtW @ v  # H^T R^-1 v
     x_post = x + P_post @ g
-    nis = float(v @ (w * v) - g @ P_post @ g)  # Woodbury: v^T S^-1 v
+    nis = v @ (w * v) - g @ (P_post @ g)  # Woodbury: v^T S^-1 v
     return x_post, P_post, v, nis
+
+
+def update_robust(x, P, z, H, sigma, tukey_c, iterations=3):
+    """Kalman update with Tukey IRLS (independent measurements of standard deviation
+    ``sigma``): after each update the residuals ``z - H x_post`` give Tukey weights
+    (cut at ``tukey_c`` robust standard deviations, the scale from their median absolute
+    deviation and at least ``sigma``), and the update is redone from ``(x, P)`` with the
+    variances divided by the weights (the measurements past the cut dropped).
+
+    Returns
+    -------
+    x_post, P_post : ndarray, (n,), (n, n)
+    nis : float
+        Of the last update.
+    dof : int
+        Measurements with a weight in the last update.
+    """
+    f = np.ascontiguousarray
+    x_post, P_post, nis, dof = _update_robust(
+        f(x, dtype=np.float64), f(P, dtype=np.float64), f(z, dtype=np.float64),
+        f(H, dtype=np.float64), float(sigma), float(tukey_c), int(iterations))
+    return x_post, P_post, float(nis), int(dof)
+
+
+@numba.njit(cache=True)
+def _update_robust(x, P, z, H, sigma, tukey_c, iterations):
+    w = np.ones(len(z))
+    x_post, P_post, nis, dof = x.copy(), P.copy(), 0.0, 0
+    for _ in range(iterations):
+        keep = w > 1e-6
+        dof = int(np.sum(keep))
+        x_post, P_post, _, nis = _update_information(
+            x, P, z[keep], np.ascontiguousarray(H[keep]), sigma * sigma / w[keep])
+        r = z - H @ x_post
+        w = robust.tukey(r, tukey_c * robust.mad_scale(r, sigma))
+    return x_post, P_post, nis, dof
 
 
 @dataclass

@@ -76,7 +76,11 @@ class ShapeTrackerConfig:
     point_min_distance_px: float = 8.0
     point_erode_px: int = 6
     point_fb_px: float = 0.0
-    flow_margin_px: float = 48.0
+    flow_margin_px: float = 24.0
+    flow_window_px: int = 13
+    flow_levels: int = 3
+    flow_iterations: int = 30
+    flow_eps_px: float = 0.01
     point_weight: float = 0.1
     point_drop_px: float = 3.0
     coarse_motion: bool = True
@@ -286,7 +290,7 @@ class ShapeTracker:
         # a linear measurement of X: n^T (detected - remainder - r*) = n^T (dr/dX) X,
         # the remainder held at its predicted value
         detected = predicted + np.nan_to_num(offset)[:, None] * normals
-        z = np.einsum("mk,mk->m", normals, detected - carried - self.template)  # r* = c + r*_c
+        z = np.sum(normals * (detected - carried - self.template), axis=1)  # r* = c + r*_c
         H = np.zeros((len(z), 12))
         H[:, :6] = Hn
         return z, H, valid
@@ -348,8 +352,9 @@ class ShapeTracker:
         origin = np.array([x0, y0], np.float64)
         p0 = (self.pt_cur - origin).astype(np.float32).reshape(-1, 1, 2)
         p1 = (guess - origin).astype(np.float32).reshape(-1, 1, 2)
-        lk = {"winSize": (15, 15), "maxLevel": 3,
-              "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)}
+        lk = {"winSize": (c.flow_window_px, c.flow_window_px), "maxLevel": c.flow_levels,
+              "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT,
+                           c.flow_iterations, c.flow_eps_px)}
         p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, p1, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
                                               **lk)
         ok = st1.ravel() == 1
@@ -414,22 +419,15 @@ class ShapeTracker:
         self.kf.x, self.kf.P, _, _ = kalman.update_information(
             self.kf.x, self.kf.P, z, H, np.full(2, c.coarse_sigma_px ** 2))
 
-    def _robust_update(self, z, H, iterations=3):
-        """Kalman update with Tukey IRLS: outlying edges get their variance inflated (to
-        infinity beyond the Tukey cut). Returns (NIS, dof) of the final update, counting
-        the measurements that kept a weight."""
+    def _robust_update(self, z, H):
+        """Kalman update with Tukey IRLS (:func:`kalman.update_robust`): outlying edges get
+        their variance inflated, to infinity beyond the Tukey cut. Returns (NIS, dof) of
+        the final update, counting the measurements that kept a weight."""
         c = self.cfg
-        x, P = self.kf.x.copy(), self.kf.P.copy()
-        var = np.full(len(z), c.measurement_sigma_px ** 2)
-        w = np.ones(len(z))
-        for _ in range(iterations):
-            keep = w > 1e-6
-            x_post, P_post, _, nis = kalman.update_information(x, P, z[keep], H[keep],
-                                                               var[keep] / w[keep])
-            r = z - H @ x_post
-            w = robust.tukey(r, c.tukey_c * robust.mad_scale(r, c.measurement_sigma_px))
-        self.kf.x, self.kf.P, self.kf.nis = x_post, P_post, nis
-        return nis, int(keep.sum())
+        self.kf.x, self.kf.P, nis, dof = kalman.update_robust(
+            self.kf.x, self.kf.P, z, H, c.measurement_sigma_px, c.tukey_c)
+        self.kf.nis = nis
+        return nis, dof
 
     def _match(self, gray, H0):
         """Perspective refinement (module doc, step 4): returns (H, iterations, inliers)."""
