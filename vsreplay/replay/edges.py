@@ -241,6 +241,8 @@ def _search(gray, points, normals, half, t, taps, polarity, sigma_prior, templat
             score = g[j]
             if len(sigma_prior):
                 score *= np.exp(-0.5 * (t[j] / sigma_prior[i]) ** 2)
+            if score <= best:  # the likeness factors are <= 1: it cannot win
+                continue
             if templates.shape[0]:
                 score *= max(_ncc(prof, j, templates[i]), 0.0) ** 4
             if len(log_ratios):
@@ -271,7 +273,13 @@ def _image(gray):
 
 
 def _per_line(value, n):
-    return _f64(np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)))
+    """``value`` as a contiguous float64 array (n,): a scalar repeated, or an array of n."""
+    if np.ndim(value) == 0:
+        return np.full(n, float(value))
+    value = _f64(value)
+    if value.shape != (n,):
+        raise ValueError(f"expected a scalar or shape ({n},), got shape {value.shape}")
+    return value
 
 
 @dataclass
@@ -307,12 +315,17 @@ class EdgeSearch:
         self._taps = dog_kernel(self.sigma, self.step)
         self._pad = len(self._taps) // 2
         self._side_w = max(1, round(self.side_px / self.step))
+        self._offsets = {}
 
     def offsets(self, half_length):
         """Sample positions (M,) px for lines reaching ``half_length`` px each way (plus
         the kernel's support)."""
         n = int(np.ceil(half_length / self.step)) + self._pad + 1
-        return np.arange(-n, n + 1) * self.step
+        if n not in self._offsets:  # a handful of lengths recur frame after frame
+            t = np.arange(-n, n + 1) * self.step
+            t.flags.writeable = False  # shared by every search of this length
+            self._offsets[n] = t
+        return self._offsets[n]
 
     def gradient(self, gray, points, normals, half_length):
         """Derivative of Gaussian along each line: ``(offsets (M,), g (N, M), inside (N, M))``."""

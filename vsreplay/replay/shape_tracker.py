@@ -67,7 +67,8 @@ class ShapeTrackerConfig:
     edge_threshold: float = 6.0
     match_iterations: int = 10
     match_half_length_px: float = 4.0
-    match_tol_px: float = 0.05
+    match_tol_px: float = 0.1
+    match_reuse_edges: bool = True
     tukey_c: float = 4.685
     min_valid_fraction: float = 0.25
     min_inlier_fraction: float = 0.3
@@ -88,6 +89,12 @@ class ShapeTrackerConfig:
     coarse_margin_px: float = 40.0
     coarse_sigma_px: float = 1.5
     coarse_min_response: float = 0.08
+
+
+# the points' homography measures the whole current shape vector X_k of the state
+# [X_k, X_k-1]: translation to 1 px, deformation to 0.003 (variances)
+_SHAPE_ROWS = np.hstack([np.eye(6), np.zeros((6, 6))])
+_POINT_SHAPE_VAR = np.array([1.0, 1.0, 1e-5, 1e-5, 1e-5, 1e-5])
 
 
 def _normalizer(points):
@@ -153,6 +160,10 @@ class ShapeTracker:
         # tangents of the least-squares B-spline through any point set, in one product
         self._tangent_op = self.spline.dB @ np.linalg.pinv(self.spline.B)
         self.J = bspline.point_jacobian(self.centred)  # (M, 2, 6)
+        # Hartley normalisation of the template, for the matching (ERRATA 2)
+        self._Ts = _normalizer(self.template)
+        self._Ts_inv = np.linalg.inv(self._Ts)
+        self._ps = apply_homography(self._Ts, self.template)
         self._affine_fit_op = np.linalg.pinv(np.column_stack([self.centred,
                                                               np.ones(len(self.centred))]))
         gray = self._gray(image)
@@ -211,7 +222,7 @@ class ShapeTracker:
         timings["predict_ms"] = 1e3 * (t1 - t0)
         predicted, carried = self._contour(self.kf.x[:6], x_prev)
         normals = self._normals(predicted)
-        z, H, valid = self._measure(gray, predicted, carried, normals)
+        z, H, valid, edges = self._measure(gray, predicted, carried, normals)
         t2 = time.perf_counter()
         timings["measure_ms"] = 1e3 * (t2 - t1)
         nis, dof = None, 0
@@ -222,9 +233,9 @@ class ShapeTracker:
         timings["update_ms"] = 1e3 * (t3 - t2)
         iterations, inliers = 0, 0.0
         if enough:
-            H_img, iterations, inliers = self._match(
-                gray, self._affine_increment(self.kf.x[:6], x_prev) @ self.H)
-            matched = apply_homography(H_img, self.template)
+            H_img, iterations, inliers, matched = self._match(
+                gray, self._affine_increment(self.kf.x[:6], x_prev) @ self.H,
+                edges if self.cfg.match_reuse_edges else None)
             self._reset_state(matched)
             self.H = H_img
             if self.cfg.points:
@@ -276,7 +287,8 @@ class ShapeTracker:
         return self.centred @ A.T + self.centre + t + carried, carried
 
     def _measure(self, gray, predicted, carried, normals):
-        """Edge measurements along the normals: (z (M,), H (M, 12), valid (M,))."""
+        """Edge measurements along the normals: ``(z (M,), H (M, 12), valid (M,), edges
+        (M, 2) px)``, ``edges`` the found edge points (NaN where none is valid)."""
         c = self.cfg
         Pxx = self.kf.P[:6, :6]
         Hn = normals[:, 0:1] * self.J[:, 0] + normals[:, 1:2] * self.J[:, 1]  # n^T dr/dX (M, 6)
@@ -293,7 +305,8 @@ class ShapeTracker:
         z = np.sum(normals * (detected - carried - self.template), axis=1)  # r* = c + r*_c
         H = np.zeros((len(z), 12))
         H[:, :6] = Hn
-        return z, H, valid
+        edges = np.where(valid[:, None], detected, np.nan)
+        return z, H, valid, edges
 
     # ------------------------------------------------------------------ interior points
 
@@ -376,10 +389,8 @@ class ShapeTracker:
         if H is None or inl is None or inl.sum() < 8:
             return
         z = self._shape_of(apply_homography(H, self.template))
-        Hm = np.zeros((6, 12))
-        Hm[:, :6] = np.eye(6)
-        var = np.array([1.0, 1.0, 1e-5, 1e-5, 1e-5, 1e-5])
-        self.kf.x, self.kf.P, _, _ = kalman.update_information(self.kf.x, self.kf.P, z, Hm, var)
+        self.kf.x, self.kf.P, _, _ = kalman.update_information(
+            self.kf.x, self.kf.P, z, _SHAPE_ROWS, _POINT_SHAPE_VAR)
 
     def _prune_and_refill_points(self, gray, H):
         """Drop points that disagree with the matched homography (on an occluder, or
@@ -429,43 +440,53 @@ class ShapeTracker:
         self.kf.nis = nis
         return nis, dof
 
-    def _match(self, gray, H0):
-        """Perspective refinement (module doc, step 4): returns (H, iterations, inliers)."""
+    def _match(self, gray, H0, edges=None):
+        """Perspective refinement (module doc, step 4): returns ``(H, iterations, inliers,
+        matched)``, ``matched`` (M, 2) px the template mapped by ``H``.
+
+        ``edges`` (M, 2) px, the edge points the measurement step found (NaN: none),
+        stand in for the first iteration's search: their offsets along the new normals,
+        where within ``match_half_length_px``."""
         c = self.cfg
-        Ts = _normalizer(self.template)
-        ps = apply_homography(Ts, self.template)
-        Td = _normalizer(apply_homography(H0, self.template))
-        Hn = Td @ H0 @ np.linalg.inv(Ts)
+        pts = apply_homography(H0, self.template)
+        Td = _normalizer(pts)
+        Td_inv = np.linalg.inv(Td)
+        Hn = Td @ H0 @ self._Ts_inv
         Hn = Hn / Hn[2, 2]
         use_points = c.points and len(self.pt_cur) >= 8
-        pp = apply_homography(Ts, self.pt_template) if use_points else np.zeros((0, 2))
+        pp = apply_homography(self._Ts, self.pt_template) if use_points else np.zeros((0, 2))
         res = np.zeros((0, 2))
         inliers = 0.0
         it = 0
         for it in range(1, c.match_iterations + 1):
-            pts = apply_homography(H0, self.template)
             normals = self._normals(pts)
-            offset, _ = self.match_edges.search(gray, pts, normals, c.match_half_length_px,
-                                                self.polarity, templates=self.profiles,
-                                                log_ratios=self.log_ratios)
-            if np.isfinite(offset).mean() < c.min_valid_fraction:
-                return H0, it, 0.0
+            if it == 1 and edges is not None:
+                offset = np.sum(normals * (edges - pts), axis=1)
+                offset[~(np.abs(offset) <= c.match_half_length_px)] = np.nan
+            else:
+                offset, _ = self.match_edges.search(gray, pts, normals, c.match_half_length_px,
+                                                    self.polarity, templates=self.profiles,
+                                                    log_ratios=self.log_ratios)
+            if np.count_nonzero(np.isfinite(offset)) < c.min_valid_fraction * len(offset):
+                return H0, it, 0.0, pts
             if use_points:
                 res = self.pt_cur - apply_homography(H0, self.pt_template)
             # edge rows with Tukey weights (MAD scale, >= 0.3 px); interior points as two
             # rows each, their scale from the median distance to where H0 puts them
             A, b, inliers = robust.matching_system(
-                Hn, ps, normals, offset, Td[0, 0], c.tukey_c, 0.3, pp, res, c.point_weight,
-                0.5)
-            dh = np.linalg.solve(A + 1e-9 * np.eye(8), b)
-            Hn = Hn + np.append(dh, 0.0).reshape(3, 3)
-            Hn = Hn / Hn[2, 2]
-            H0 = np.linalg.inv(Td) @ Hn @ Ts
-            H0 = H0 / H0[2, 2]
-            moved = np.max(np.abs(apply_homography(H0, self.template) - pts))
+                Hn, self._ps, normals, offset, Td[0, 0], c.tukey_c, 0.3, pp, res,
+                c.point_weight, 0.5)
+            A[np.diag_indices(8)] += 1e-9
+            Hn.flat[:8] += np.linalg.solve(A, b)
+            Hn /= Hn[2, 2]
+            H0 = Td_inv @ Hn @ self._Ts
+            H0 /= H0[2, 2]
+            moved_pts = apply_homography(H0, self.template)
+            moved = np.max(np.abs(moved_pts - pts))
+            pts = moved_pts
             if moved < c.match_tol_px:
                 break
-        return H0, it, inliers
+        return H0, it, inliers, pts
 
     def _shape_of(self, contour):
         """Shape vector (6,) of the least-squares affine fit of the template to ``contour``
