@@ -1,16 +1,17 @@
 """Benchmark of the seed tracker against OpenCV ECC on the same frames (a command, not a test).
 
-Generates (or reuses, with --dataset) a 640x480 dataset, decodes its frames once into
+Generates (or reuses, with --dataset) 640x480 datasets, decodes their frames once into
 memory, then runs the seed tracker and the ECC baseline over the same frames in
-alternating rounds of the same run. Prints, per round, each tracker's median time per
-frame and the ratio ECC / seed; then the per-stage times of the seed tracker (median
-and p95, ms, over all rounds), the accuracy of both (mean contour error, px) and the
-median ratio over the rounds, so that "faster at equal or better accuracy" can be
-read off one table. (Alternating rounds: on a shared 2-core machine the load drifts
-within a run; a ratio taken round by round sees both trackers under the same load.)
+alternating rounds of the same run. Prints, per dataset and round, each tracker's
+median time per frame and the ratio ECC / seed; the seed tracker's per-stage times
+(median and p95, ms, over all rounds); and a closing table with the median ratio
+over the rounds beside both trackers' accuracy (mean contour error, px; failures per
+100 frames), so that "faster at equal or better accuracy" can be read off one line.
+(Alternating rounds: on a shared 2-core machine the load drifts within a run; a
+ratio taken round by round sees both trackers under the same load.)
 
-Usage: .venv/bin/python bench/bench_tracker.py [--scenario book-clean] [--frames 60]
-                                               [--dataset DIR] [--rounds 3]
+Usage: .venv/bin/python bench/bench_tracker.py [--scenario NAME ...] [--frames 60]
+                                               [--dataset DIR ...] [--rounds 5]
 """
 
 import argparse
@@ -25,6 +26,8 @@ from vsreplay.replay.scoring import frame_table, make_tracker_factory, stage_tim
 from vsreplay.synth.dataset import open_dataset
 from vsreplay.synth.generate import generate
 from vsreplay.synth.scenarios import load_scenario
+
+TRACKERS = ("seed", "ecc")
 
 
 class Preloaded:
@@ -41,55 +44,74 @@ class Preloaded:
         return getattr(self._ds, name)
 
 
-def one(name, ds):
+def run(name, ds):
+    """Frame table of tracker ``name`` over ``ds``."""
     rows, contours = run_tracker(make_tracker_factory(name, ds.fps), ds)
-    df = frame_table(ds, rows, contours)
-    return df
+    return frame_table(ds, rows, contours)
 
 
-def summary(dfs):
-    df = dfs[0]
-    steps = np.concatenate([d[d["event"] == "track"]["step_ms"].to_numpy(float) for d in dfs])
-    return {"median": float(np.median(steps)), "p95": float(np.percentile(steps, 95)),
-            "error": float(np.nanmean(df[df["scored"]]["contour_error_px"])),
-            "failures": int(df["failure"].sum())}
+def step_median(df):
+    return float(np.median(df[df["event"] == "track"]["step_ms"]))
+
+
+def accuracy(df):
+    """(mean contour error px, failures per 100 frames) of one run."""
+    return (float(np.nanmean(df[df["scored"]]["contour_error_px"])),
+            100.0 * float(df["failure"].sum()) / len(df))
+
+
+def bench_dataset(ds, rounds):
+    """Alternating rounds on one dataset; prints them and returns the closing-table row."""
+    print(f"\n{ds.manifest['scenario']}: {ds.camera.width}x{ds.camera.height}, "
+          f"{ds.n_frames} frames, {rounds} alternating rounds")
+    run("seed", ds)  # warm-up: compiled kernels, caches
+    runs = {name: [] for name in TRACKERS}
+    ratios = []
+    for k in range(rounds):
+        for name in TRACKERS:
+            runs[name].append(run(name, ds))
+        med = {name: step_median(r[-1]) for name, r in runs.items()}
+        ratios.append(med["ecc"] / med["seed"])
+        print(f"  round {k + 1}: seed {med['seed']:.2f} ms, ecc {med['ecc']:.2f} ms, "
+              f"ratio {ratios[-1]:.2f}x")
+    print("  seed stages (all rounds):")
+    for stage, t in stage_timing(pd.concat(runs["seed"])).items():
+        print(f"    {stage:<12} median {t['median_ms']:6.2f} ms   p95 {t['p95_ms']:6.2f} ms")
+    row = {"dataset": ds.manifest["scenario"], "ratio": float(np.median(ratios)),
+           "ratio_min": min(ratios), "ratio_max": max(ratios)}
+    for name in TRACKERS:
+        row[f"{name}_ms"] = step_median(pd.concat(runs[name]))
+        row[f"{name}_err"], row[f"{name}_fail"] = accuracy(runs[name][0])
+    return row
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="book-clean")
+    ap.add_argument("--scenario", nargs="+", default=["book-clean"])
     ap.add_argument("--frames", type=int, default=60)
-    ap.add_argument("--dataset", type=Path, help="an existing dataset instead")
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--dataset", type=Path, nargs="+", help="existing datasets instead")
+    ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args()
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        path = args.dataset
-        if path is None:
-            spec, spec_path = load_scenario(args.scenario, [f"frames={args.frames}"])
-            path = generate(spec, Path(tmp) / "ds", base_dir=spec_path.parent)
-        ds = Preloaded(open_dataset(path))
-        print(f"dataset {ds.manifest['scenario']}, {ds.camera.width}x{ds.camera.height}, "
-              f"{ds.n_frames} frames; {args.rounds} alternating rounds")
-        one("seed", ds)  # warm-up: compiled kernels, caches
-        runs = {"seed": [], "ecc": []}
-        ratios = []
-        for k in range(args.rounds):
-            for name in runs:
-                runs[name].append(one(name, ds))
-            med = {n: np.median(r[-1][r[-1]["event"] == "track"]["step_ms"]) for n, r in
-                   runs.items()}
-            ratios.append(med["ecc"] / med["seed"])
-            print(f"round {k + 1}: seed {med['seed']:.2f} ms, ecc {med['ecc']:.2f} ms, "
-                  f"ratio {ratios[-1]:.2f}x")
-        for name, dfs in runs.items():
-            r = summary(dfs)
-            print(f"{name}: step median {r['median']:.2f} ms, p95 {r['p95']:.2f} ms; "
-                  f"contour error {r['error']:.3f} px, failures {r['failures']}")
-            for stage, t in stage_timing(pd.concat(dfs)).items():
-                print(f"    {stage:<14} median {t['median_ms']:7.2f} ms"
-                      f"   p95 {t['p95_ms']:7.2f} ms")
-        print(f"ECC / seed time ratio: median {np.median(ratios):.2f}x over {args.rounds} "
-              f"rounds (min {min(ratios):.2f}x, max {max(ratios):.2f}x; goal >= 5x)")
+        paths = args.dataset
+        if not paths:
+            paths = []
+            for name in args.scenario:
+                spec, spec_path = load_scenario(name, [f"frames={args.frames}"])
+                paths.append(generate(spec, Path(tmp) / name, base_dir=spec_path.parent))
+        for path in paths:
+            rows.append(bench_dataset(Preloaded(open_dataset(path)), args.rounds))
+    print("\nmedian ms per frame, ECC / seed ratio (median of rounds, min-max), accuracy "
+          "(mean contour error px, failures per 100 frames); goals: seed <= 5 ms, ratio "
+          ">= 5x at equal or better accuracy")
+    print(f"{'dataset':<22} {'seed ms':>8} {'ecc ms':>8} {'ratio':>16}   "
+          f"{'seed px / fail':>16} {'ecc px / fail':>16}")
+    for r in rows:
+        print(f"{r['dataset']:<22} {r['seed_ms']:8.2f} {r['ecc_ms']:8.2f} "
+              f"{r['ratio']:6.2f}x ({r['ratio_min']:.1f}-{r['ratio_max']:.1f})   "
+              f"{r['seed_err']:9.3f} / {r['seed_fail']:4.1f} {r['ecc_err']:9.3f} / "
+              f"{r['ecc_fail']:4.1f}")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,8 @@
 """Metrics against hand values; the runner and the score command end to end."""
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 from helpers import make_dataset
@@ -182,3 +185,19 @@ def test_score_a_plain_image_folder(tiny, tmp_path):
     # the corners were only given as truth: they are scored, to well under a pixel
     assert run["summary"]["corner_rms_mean_px"]["value"] < 0.5
     assert run["summary"]["time_median_ms"]["unit"] == "ms"
+
+
+def test_two_datasets_of_one_scenario_keep_their_own_runs(tiny, tmp_path, capsys):
+    import shutil
+
+    other = tmp_path / "second"
+    shutil.copytree(tiny.path, other)
+    rc = main(["score", str(tiny.path), str(other), "--tracker", "klt",
+               "--out", str(tmp_path / "runs")])
+    assert rc == 0
+    card = json.loads((tmp_path / "runs" / "scorecard.json").read_text())
+    paths = sorted(Path(r["path"]).relative_to(tmp_path / "runs").as_posix()
+                   for r in card["runs"])
+    assert paths == ["book-clean-second/klt", "book-clean/klt"]
+    out = capsys.readouterr().out
+    assert "book-clean-second" in out  # the table names each run by its folder

@@ -201,18 +201,33 @@ def _score_all(datasets, trackers, out_root, extra_runs=()):
 
     for name in trackers:
         make_tracker_factory(name)  # unknown names fail before any work
-    run_dirs = []
+    run_dirs, labels = [], set()
     for path in datasets:
         ds = open_dataset(path)
         ds.validate()
+        label = _run_label(ds.manifest["scenario"], Path(path), labels)
         for name in trackers:
-            out = out_root / ds.manifest["scenario"] / name
-            with tqdm(total=ds.n_frames, desc=f"score {name} on {ds.manifest['scenario']}",
+            out = out_root / label / name
+            with tqdm(total=ds.n_frames, desc=f"score {name} on {label}",
                       unit="frame", file=sys.stderr) as bar:
                 score_dataset(ds, name, out, progress=lambda n: bar.update(n - bar.n))
             run_dirs.append(out)
     run_dirs += list(extra_runs)
     return write_scorecard(out_root, run_dirs), run_dirs
+
+
+def _run_label(scenario, path, taken):
+    """Folder name of a dataset's runs: its scenario, or, when another dataset of this
+    call has that scenario too, the scenario and the dataset's folder name (then a
+    counter), so that no run overwrites another."""
+    label = scenario
+    if label in taken:
+        label = f"{scenario}-{path.resolve().name}"
+    base, k = label, 2
+    while label in taken:
+        label, k = f"{base}-{k}", k + 1
+    taken.add(label)
+    return label
 
 
 def _print_scorecard(card):
@@ -222,7 +237,8 @@ def _print_scorecard(card):
     print(f"{'scenario':<24} {'tracker':<8} " + " ".join(f"{h:>13}" for _, h in keys))
     for r in card["runs"]:
         vals = [r["summary"].get(k) for k, _ in keys]
-        print(f"{r['scenario']:<24} {r['tracker']:<8} " + " ".join(
+        label = Path(r["path"]).parent.name  # the scenario, unless two runs shared it
+        print(f"{label:<24} {r['tracker']:<8} " + " ".join(
             f"{v:>13.3f}" if isinstance(v, float) else f"{v!s:>13}" for v in vals))
     for name, s in card["pooled"].items():
         vals = [s.get(k) for k, _ in keys]

@@ -83,6 +83,8 @@ class ShapeTrackerConfig:
     flow_iterations: int = 30
     flow_eps_px: float = 0.01
     point_weight: float = 0.1
+    point_sigma_px: float = 1.0
+    point_deformation_sigma: float = 0.003
     point_drop_px: float = 3.0
     coarse_motion: bool = True
     coarse_scale: float = 0.5
@@ -92,9 +94,8 @@ class ShapeTrackerConfig:
 
 
 # the points' homography measures the whole current shape vector X_k of the state
-# [X_k, X_k-1]: translation to 1 px, deformation to 0.003 (variances)
+# [X_k, X_k-1]
 _SHAPE_ROWS = np.hstack([np.eye(6), np.zeros((6, 6))])
-_POINT_SHAPE_VAR = np.array([1.0, 1.0, 1e-5, 1e-5, 1e-5, 1e-5])
 
 
 def _normalizer(points):
@@ -389,8 +390,10 @@ class ShapeTracker:
         if H is None or inl is None or inl.sum() < 8:
             return
         z = self._shape_of(apply_homography(H, self.template))
+        c = self.cfg
+        var = np.array([c.point_sigma_px ** 2] * 2 + [c.point_deformation_sigma ** 2] * 4)
         self.kf.x, self.kf.P, _, _ = kalman.update_information(
-            self.kf.x, self.kf.P, z, _SHAPE_ROWS, _POINT_SHAPE_VAR)
+            self.kf.x, self.kf.P, z, _SHAPE_ROWS, var)
 
     def _prune_and_refill_points(self, gray, H):
         """Drop points that disagree with the matched homography (on an occluder, or
