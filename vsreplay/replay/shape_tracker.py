@@ -15,13 +15,14 @@ Per frame:
    parameters on the **normal** residuals (point-to-line, rather than Eq. (10)'s
    point-to-point, which pulls samples along the contour too), in Hartley-normalised
    coordinates (ERRATA 2), with Tukey IRLS weights so that clutter, shadow and
-   occluder edges do not drag the fit. It stops when no sample moves by more than
+   occluder edges do not drag the fit. The first step uses the edges step 2 found
+   (``match_reuse_edges``); it stops when no sample moves by more than
    ``match_tol_px`` or after ``match_iterations``.
 5. The filter's state is reset to the affine part of the matched contour, and the
    perspective remainder is carried to the next prediction.
 
 Beyond the paper: corners inside the target, followed by Lucas-Kanade (an optional
-forward-backward check), give a homography (RANSAC) that is a measurement of the
+forward-backward check), give a homography (USAC) that is a measurement of the
 shape vector between steps 1 and 2 (phase correlation of the target's
 surroundings stands in when too few points survive), and they join step 4 as
 low-weight point rows, which pin the parameters that the visible edges leave free
@@ -65,6 +66,7 @@ class ShapeTrackerConfig:
     edge_sigma_px: float = 1.2
     edge_step_px: float = 0.5
     edge_threshold: float = 6.0
+    edge_ratio_sigma: float = 0.25
     match_iterations: int = 10
     match_half_length_px: float = 4.0
     match_tol_px: float = 0.1
@@ -86,6 +88,7 @@ class ShapeTrackerConfig:
     point_sigma_px: float = 1.0
     point_deformation_sigma: float = 0.003
     point_drop_px: float = 3.0
+    point_refill_fraction: float = 0.75
     coarse_motion: bool = True
     coarse_scale: float = 0.5
     coarse_margin_px: float = 40.0
@@ -136,7 +139,7 @@ class ShapeTracker:
         self.cfg = config or ShapeTrackerConfig()
         c = self.cfg
         self.edges = EdgeSearch(sigma=c.edge_sigma_px, step=c.edge_step_px,
-                                threshold=c.edge_threshold)
+                                threshold=c.edge_threshold, ratio_sigma=c.edge_ratio_sigma)
         self.match_edges = self.edges
         self.F, self.Q = kalman.ar2_model(
             [(2, c.translation_beta, c.translation_omega, c.translation_rms_px),
@@ -397,7 +400,7 @@ class ShapeTracker:
 
     def _prune_and_refill_points(self, gray, H):
         """Drop points that disagree with the matched homography (on an occluder, or
-        drifted), and top the set up when it has thinned to half."""
+        drifted), and top the set up when it has thinned to ``point_refill_fraction``."""
         if len(self.pt_cur):
             mapped = apply_homography(H, self.pt_template)
             err = np.linalg.norm(mapped - self.pt_cur, axis=1)
@@ -406,7 +409,7 @@ class ShapeTracker:
             # homography would let it drift, unpinned, where edges leave it free
             # (occlusion-sweep, mean error: 0.27 px as is, 1.46 px when moved)
             self.pt_cur, self.pt_template = self.pt_cur[keep], self.pt_template[keep]
-        if len(self.pt_cur) < self.cfg.max_points // 2:
+        if len(self.pt_cur) < self.cfg.point_refill_fraction * self.cfg.max_points:
             self._detect_points(gray, H)
 
     def _coarse_update(self, gray, x_prev):
