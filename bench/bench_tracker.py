@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from vsreplay.replay.runner import run_tracker
-from vsreplay.replay.scoring import frame_table, make_tracker_factory, stage_timing
+from vsreplay.replay.scoring import frame_table, make_tracker_factory, stage_timing, summarize
 from vsreplay.synth.dataset import open_dataset
 from vsreplay.synth.generate import generate
 from vsreplay.synth.scenarios import load_scenario
@@ -54,10 +54,11 @@ def step_median(df):
     return float(np.median(df[df["event"] == "track"]["step_ms"]))
 
 
-def accuracy(df):
-    """(mean contour error px, failures per 100 frames) of one run."""
-    return (float(np.nanmean(df[df["scored"]]["contour_error_px"])),
-            100.0 * float(df["failure"].sum()) / len(df))
+def accuracy(df, fps):
+    """(mean contour error px, failures per 100 processed frames) of one run, as the
+    scorecard has them."""
+    s = summarize(df, fps)
+    return s["contour_error_mean_px"], s["failures_per_100_frames"]
 
 
 def bench_dataset(ds, rounds):
@@ -81,7 +82,7 @@ def bench_dataset(ds, rounds):
            "ratio_min": min(ratios), "ratio_max": max(ratios)}
     for name in TRACKERS:
         row[f"{name}_ms"] = step_median(pd.concat(runs[name]))
-        row[f"{name}_err"], row[f"{name}_fail"] = accuracy(runs[name][0])
+        row[f"{name}_err"], row[f"{name}_fail"] = accuracy(runs[name][0], ds.fps)
     return row
 
 
@@ -103,7 +104,7 @@ def main():
         for path in paths:
             rows.append(bench_dataset(Preloaded(open_dataset(path)), args.rounds))
     print("\nmedian ms per frame, ECC / seed ratio (median of rounds, min-max), accuracy "
-          "(mean contour error px, failures per 100 frames); goals: seed <= 5 ms, ratio "
+          "(mean contour error px, failures per 100 processed frames); goals: seed <= 5 ms, ratio "
           ">= 5x at equal or better accuracy")
     print(f"{'dataset':<22} {'seed ms':>8} {'ecc ms':>8} {'ratio':>16}   "
           f"{'seed px / fail':>16} {'ecc px / fail':>16}")
