@@ -111,11 +111,12 @@ def sample_lines(gray, points, normals, offsets):
     return _sample_lines(_image(gray), _f64(points), _f64(normals), _f64(offsets))
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True)
 def _filter_row(prof, taps, out, lo=0, hi=-1):
     """Correlate one profile with ``taps`` (border replicated) into ``out[lo:hi + 1]``
-    (``hi = -1``: to the end); the interior, where no tap needs the border, runs as a
-    plain dot product (vectorised)."""
+    (``hi = -1``: to the end); the interior, where no tap needs the border, skips the
+    index clamping. (No fastmath: the sums keep their order, so results do not depend
+    on the CPU's vector width; it measured no faster either.)"""
     m, k = len(prof), len(taps)
     pad = k // 2
     if hi < 0:
