@@ -1,5 +1,6 @@
 """The seed tracker's parts against independent references."""
 
+import cv2
 import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_lyapunov
@@ -305,3 +306,80 @@ def test_curve_normals_of_an_ellipse_point_outwards(clockwise):
     exact = np.column_stack([25 * np.cos(a), 60 * np.sin(a)])  # gradient of the implicit form
     exact /= np.linalg.norm(exact, axis=1, keepdims=True)
     np.testing.assert_allclose(n, exact, atol=5e-4)  # unit vectors; 1.4e-4 measured
+
+
+# --------------------------------------------------------------------------- the tracker's steps
+
+
+def _textured_frames(shifts_px, size=(240, 320), seed=11):
+    """A texture of random plane waves (periods 8-30 px) inside a 120 x 90 px rectangle
+    on a dark flat background, drawn exactly translated by each of ``shifts_px`` (K, 2) px,
+    4 x 4 supersampled; and the rectangle's outline in the first frame (240 samples)."""
+    rng = np.random.default_rng(seed)
+    h, w = size
+    k = rng.uniform(2 * np.pi / 30, 2 * np.pi / 8, 12)[:, None] * np.stack(
+        [np.cos(th := rng.uniform(0, np.pi, 12)), np.sin(th)], axis=1)
+    phase = rng.uniform(0, 2 * np.pi, 12)
+    ss = 4
+    yy, xx = np.mgrid[0:h * ss, 0:w * ss]
+    u, v = (xx + 0.5) / ss - 0.5, (yy + 0.5) / ss - 0.5
+    x0, y0, x1, y1 = 99.5, 74.5, 219.5, 164.5
+    frames = []
+    for dx, dy in shifts_px:
+        pu, pv = u - dx, v - dy
+        tex = 140 + 6 * np.sum(np.sin(k[:, 0, None, None] * pu + k[:, 1, None, None] * pv
+                                       + phase[:, None, None]), axis=0)
+        inside = (pu > x0) & (pu < x1) & (pv > y0) & (pv < y1)
+        img = np.where(inside, tex, 30.0).reshape(h, ss, w, ss).mean(axis=(1, 3))
+        frames.append(np.clip(np.round(img), 0, 255).astype(np.uint8))
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    side = [np.linspace(corners[i], corners[(i + 1) % 4], 60, endpoint=False) for i in range(4)]
+    return frames, np.vstack(side)
+
+
+def test_interior_points_follow_a_known_translation():
+    # constant velocity (2.3, -1.4) px a frame; the flow runs on the target's
+    # neighbourhood from the predicted positions, and must agree with plain
+    # whole-image Lucas-Kanade from the last positions (the same minimum)
+    v = np.array([2.3, -1.4])
+    frames, contour = _textured_frames([k * v for k in range(6)])
+    tr = ShapeTracker()
+    tr.init(frames[0], contour)
+    assert len(tr.pt_cur) >= 40
+    lk = {"winSize": (13, 13), "maxLevel": 3, "criteria": (3, 30, 0.01)}
+    for k in range(1, 6):
+        before = tr.pt_cur.astype(np.float32)
+        whole, ok, _ = cv2.calcOpticalFlowPyrLK(frames[k - 1], frames[k], before, None, **lk)
+        assert ok.all()
+        step = tr.track(frames[k])
+        assert len(tr.pt_cur) == len(before)  # none lost, dropped or added here
+        # px; measured <= 0.011 (LK's own 0.01 px stopping rule, from other starts)
+        np.testing.assert_allclose(tr.pt_cur, whole.reshape(-1, 2), atol=0.02)
+        moved = tr.pt_cur - tr.pt_template
+        np.testing.assert_allclose(moved.mean(axis=0), k * v, atol=0.05)  # px; <= 0.035
+        assert step.status == "tracking"
+        err = np.linalg.norm(step.contour_px - (contour + k * v), axis=1)
+        assert err.mean() < 0.25  # px; measured 0.11-0.17 (corners of a 8-bit rectangle)
+
+
+def test_matching_starts_from_the_updated_contour_exactly():
+    # the composed start homography maps the template onto the contour of the
+    # updated shape vector, perspective remainder included (no point fit)
+    from vsreplay.replay import bspline
+
+    a = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    template = np.column_stack([160 + 70 * np.cos(a), 120 + 40 * np.sin(a)])
+    tr = ShapeTracker(ShapeTrackerConfig(points=False))
+    tr.init(np.zeros((240, 320), np.uint8), template)
+    H_prev = np.array([[1.02, 0.05, 4.0], [-0.03, 0.99, -3.0], [3e-4, -2e-4, 1.0]])
+    tr._reset_state(apply_homography(H_prev, tr.template))  # the last matched contour
+    tr.H = H_prev
+    x_prev = tr.kf.x[:6].copy()
+    X = x_prev + np.array([3.0, -1.5, 0.02, -0.01, 0.015, -0.005])
+    start = apply_homography(tr._affine_increment(X, x_prev) @ tr.H, tr.template)
+    expected, _ = tr._contour(X, x_prev)
+    np.testing.assert_allclose(start, expected, atol=1e-9)  # px
+    # and the remainder is what the affine part leaves of the homography's contour
+    A, t = bspline.affine_of(x_prev)
+    np.testing.assert_allclose(tr.centred @ A.T + tr.centre + t + tr.residual,
+                               apply_homography(H_prev, tr.template), atol=1e-9)
