@@ -58,7 +58,8 @@ def accuracy(df, fps):
     """(mean contour error px, failures per 100 processed frames) of one run, as the
     scorecard has them."""
     s = summarize(df, fps)
-    return s["contour_error_mean_px"], s["failures_per_100_frames"]
+    err, fail = s["contour_error_mean_px"], s["failures_per_100_frames"]
+    return (np.nan if err is None else err), (np.nan if fail is None else fail)
 
 
 def bench_dataset(ds, rounds):

@@ -55,8 +55,13 @@ def _centroid(p, t, j, step, sigma, iterations=3):
         frac = np.where(den < 0, 0.5 * (a - c) / den, 0.0)
     t0 = t[jj] + step * np.clip(frac, -0.5, 0.5)
     radius = 2.5 * sigma
-    pos = np.clip(p, 0.0, None)
-    for _ in range(iterations):  # over the whole line: the weights vanish off the window
+    # the window is fixed around the chosen peak: ceil(radius / step) + 2 samples each
+    # side, whatever the iterations do (an edge stays the candidate that was chosen)
+    reach = int(np.ceil(radius / step)) + 2
+    idx = np.arange(len(t))[None, :]
+    near = np.abs(idx - jj[:, None]) <= reach
+    pos = np.clip(p, 0.0, None) * near
+    for _ in range(iterations):
         w = np.clip((radius - np.abs(t[None, :] - t0[:, None])) / step + 0.5, 0.0, 1.0)
         total = np.sum(pos * w, axis=1)
         t0 = np.where(total > 0, np.sum(pos * w * t, axis=1) / np.maximum(total, 1e-12), t0)

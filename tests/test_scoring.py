@@ -198,6 +198,14 @@ def test_two_datasets_of_one_scenario_keep_their_own_runs(tiny, tmp_path, capsys
     card = json.loads((tmp_path / "runs" / "scorecard.json").read_text())
     paths = sorted(Path(r["path"]).relative_to(tmp_path / "runs").as_posix()
                    for r in card["runs"])
-    assert paths == ["book-clean-second/klt", "book-clean/klt"]
-    out = capsys.readouterr().out
-    assert "book-clean-second" in out  # the table names each run by its folder
+    assert paths == ["book-clean/klt", "second/klt"]  # each dataset's folder name
+    assert "second" in capsys.readouterr().out  # the table names each run by it
+    # two datasets whose folders share a name would share run folders: bad input
+    clash = tmp_path / "elsewhere" / "book-clean"
+    shutil.copytree(tiny.path, clash)
+    rc = main(["score", str(tiny.path), str(clash), "--tracker", "klt",
+               "--out", str(tmp_path / "runs2")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "same folder 'book-clean'" in err and str(clash) in err
+    assert not (tmp_path / "runs2").exists()  # before any work

@@ -383,3 +383,55 @@ def test_matching_starts_from_the_updated_contour_exactly():
     A, t = bspline.affine_of(x_prev)
     np.testing.assert_allclose(tr.centred @ A.T + tr.centre + t + tr.residual,
                                apply_homography(H_prev, tr.template), atol=1e-9)
+
+
+def test_edge_search_corner_cases_equal_the_reference():
+    import edge_reference
+
+    # a small sigma: template windows reach past the filter's taps (samples of one line
+    # must not leak into the next)
+    es = EdgeSearch(sigma=0.2, threshold=2.0)
+    row = np.full(200, 50.0)
+    row[100:], row[108:], row[95] = 151.0, 251.0, 0.0
+    img = np.tile(row, (60, 1)).astype(np.float32)
+    n = np.array([[1.0, 0.0]] * 2)
+    tm = es.profiles(img, np.array([[107.5, 30.0]]), n[:1])
+    for first in ([40.0, 10.0], [104.0, 10.0]):
+        pts = np.array([first, [104.0, 30.0]])
+        got, _ = es.search(img, pts, n, np.array([9.0, 5.0]), templates=np.vstack([tm, tm]))
+        ref, _ = edge_reference.search(es, img, pts, n, np.array([9.0, 5.0]),
+                                       templates=np.vstack([tm, tm]))
+        np.testing.assert_allclose(got, ref, atol=1e-9, equal_nan=True)  # px
+    # a weak edge chosen beside a strong one: the centroid stays in the chosen peak's
+    # window in both
+    es = EdgeSearch()
+    row = np.full(200, 50.0)
+    row[97:], row[101:] = 150.0, 166.0
+    img = np.tile(row, (40, 1)).astype(np.float32)
+    got, _ = es.search(img, np.array([[100.0, 20.0]]), np.array([[1.0, 0.0]]), 3.0)
+    ref, _ = edge_reference.search(es, img, np.array([[100.0, 20.0]]), np.array([[1.0, 0.0]]),
+                                   3.0)
+    np.testing.assert_allclose(got, ref, atol=1e-9)  # px
+
+
+def test_edge_search_bad_lines_give_no_edge_or_a_clear_error():
+    es = EdgeSearch()
+    img = np.tile(np.r_[np.full(50, 40.0), np.full(50, 200.0)], (40, 1)).astype(np.float32)
+    pts = np.array([[np.nan, 20.0], [48.0, np.nan], [48.0, 20.0]])
+    n = np.array([[1.0, 0.0], [1.0, 0.0], [np.nan, 0.0]])
+    off, strength = es.search(img, pts, n, 5.0)
+    assert np.isnan(off).all() and (strength == 0).all()  # NaN in, no edge out
+    off, _ = es.search(img, pts[2:], np.array([[1.0, 0.0]]), 5.0)
+    assert abs(off[0] - 1.5) < 0.05  # the edge at u = 49.5, 1.5 px along the normal
+    with pytest.raises(ValueError, match=r"templates: expected shape \(3, L\)"):
+        es.search(img, pts, n, 5.0, templates=np.zeros((2, 17)))
+    with pytest.raises(ValueError, match="points and normals"):
+        es.search(img, pts, n[:2], 5.0)
+
+
+def test_curve_normals_of_a_collapsed_curve_are_nan():
+    from vsreplay.replay import bspline, robust
+
+    sp = bspline.ClosedBSpline(8, 32)
+    n = robust.curve_normals(sp.dB @ np.linalg.pinv(sp.B), np.tile([10.0, 20.0], (32, 1)))
+    assert np.isnan(n).all()

@@ -201,11 +201,11 @@ def _score_all(datasets, trackers, out_root, extra_runs=()):
 
     for name in trackers:
         make_tracker_factory(name)  # unknown names fail before any work
-    run_dirs, labels = [], set()
-    for path in datasets:
+    labels = _run_labels(datasets)
+    run_dirs = []
+    for path, label in zip(datasets, labels, strict=True):
         ds = open_dataset(path)
         ds.validate()
-        label = _run_label(ds.manifest["scenario"], Path(path), labels)
         for name in trackers:
             out = out_root / label / name
             with tqdm(total=ds.n_frames, desc=f"score {name} on {label}",
@@ -216,28 +216,28 @@ def _score_all(datasets, trackers, out_root, extra_runs=()):
     return write_scorecard(out_root, run_dirs), run_dirs
 
 
-def _run_label(scenario, path, taken):
-    """Folder name of a dataset's runs: its scenario, or, when another dataset of this
-    call has that scenario too, the scenario and the dataset's folder name (then a
-    counter), so that no run overwrites another."""
-    label = scenario
-    if label in taken:
-        label = f"{scenario}-{path.resolve().name}"
-    base, k = label, 2
-    while label in taken:
-        label, k = f"{base}-{k}", k + 1
-    taken.add(label)
-    return label
+def _run_labels(datasets):
+    """The run folder of each dataset: its folder's name (the same whatever else is
+    scored, in this call or another); InputError when two datasets share one."""
+    seen = {}
+    for path in datasets:
+        label = Path(path).resolve().name
+        if label in seen:
+            raise InputError(f"{path}: its runs would go to the same folder '{label}' as "
+                             f"those of {seen[label]}; rename one, or score them with "
+                             f"different --out")
+        seen[label] = path
+    return list(seen)
 
 
 def _print_scorecard(card):
     keys = [("contour_error_mean_px", "contour px"), ("corner_rms_mean_px", "corner RMS px"),
             ("precision_at_2px", "p@2"), ("failures_per_100_frames", "fail/100"),
             ("time_median_ms", "median ms")]
-    print(f"{'scenario':<24} {'tracker':<8} " + " ".join(f"{h:>13}" for _, h in keys))
+    print(f"{'dataset':<24} {'tracker':<8} " + " ".join(f"{h:>13}" for _, h in keys))
     for r in card["runs"]:
         vals = [r["summary"].get(k) for k, _ in keys]
-        label = Path(r["path"]).parent.name  # the scenario, unless two runs shared it
+        label = Path(r["path"]).parent.name  # the dataset's folder
         print(f"{label:<24} {r['tracker']:<8} " + " ".join(
             f"{v:>13.3f}" if isinstance(v, float) else f"{v!s:>13}" for v in vals))
     for name, s in card["pooled"].items():
@@ -282,7 +282,7 @@ def _score_external(args):
         raise InputError(f"--external: give exactly one dataset, found {len(args.datasets)}")
     ds = open_dataset(args.datasets[0])
     ds.validate()
-    out = args.out / ds.manifest["scenario"] / args.name
+    out = args.out / _run_labels(args.datasets)[0] / args.name
     score_external(ds, args.external, args.name, out)
     return out
 

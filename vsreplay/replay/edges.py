@@ -62,7 +62,9 @@ def dog_kernel(sigma, step):
 @numba.njit(cache=True)
 def _bilinear(gray, x, y):
     """Bilinear interpolation of ``gray`` at ``(x, y)`` px (pixel centres at integers), the
-    border replicated."""
+    border replicated; NaN at a NaN coordinate (no edge is found there)."""
+    if x != x or y != y:  # NaN: int() of it would index anywhere
+        return np.nan
     h, w = gray.shape
     x = min(max(x, 0.0), w - 1.0)
     y = min(max(y, 0.0), h - 1.0)
@@ -217,16 +219,19 @@ def _search(gray, points, normals, half, t, taps, polarity, sigma_prior, templat
     g = np.empty(m)
     pad = len(taps) // 2
     reach = int(np.ceil(2.5 * sigma / step)) + 3  # the centroid's window, and a sample
+    # samples beyond the gradient's range: under its taps, and under the template and
+    # ratio windows of a candidate (which sit `reach` inside that range)
+    extra = max(pad, templates.shape[1] // 2 - reach, side_w - reach)
     for i in range(n):
         # only what line i needs: its gradient within `reach` of |t| <= half[i] (all
         # that a candidate, its parabola and its centroid read), and the samples under
-        # those taps -- which include every template and ratio window
+        # those taps and windows
         lo, hi = 0, m - 1
         while lo < hi and t[lo] < -half[i] - reach * step:
             lo += 1
         while hi > lo and t[hi] > half[i] + reach * step:
             hi -= 1
-        for j in range(max(lo - pad, 0), min(hi + pad, m - 1) + 1):
+        for j in range(max(lo - extra, 0), min(hi + extra, m - 1) + 1):
             x = points[i, 0] + t[j] * normals[i, 0]
             y = points[i, 1] + t[j] * normals[i, 1]
             prof[j] = _bilinear(gray, x, y)
@@ -379,11 +384,17 @@ class EdgeSearch:
             Its gradient magnitude (0 if none).
         """
         n = len(points)
+        points, normals = _f64(points), _f64(normals)
+        if points.shape != (n, 2) or normals.shape != (n, 2):
+            raise ValueError(f"points and normals: expected shape (N, 2) each, got "
+                             f"{points.shape} and {normals.shape}")
+        if templates is not None and (np.ndim(templates) != 2 or len(templates) != n):
+            raise ValueError(f"templates: expected shape ({n}, L), got {np.shape(templates)}")
         half = _per_line(half_length, n)
         t = self.offsets(float(half.max()) + (self.profile_half_px if templates is not None
                                                else 0.0))
         return _search(
-            _image(gray), _f64(points), _f64(normals), half, t, self._taps,
+            _image(gray), points, normals, half, t, self._taps,
             _EMPTY1 if polarity is None else _per_line(polarity, n),
             _EMPTY1 if sigma_prior is None else _per_line(sigma_prior, n),
             _EMPTY2 if templates is None else _f64(templates),

@@ -137,7 +137,9 @@ def curve_normals(tangent_op, points):
     sign = 1.0 if area2 > 0 else -1.0
     n = np.empty((m, 2))
     for i in range(m):
-        s = sign / np.sqrt(t[i, 0] ** 2 + t[i, 1] ** 2)
+        length = np.sqrt(t[i, 0] ** 2 + t[i, 1] ** 2)
+        # a collapsed curve has no normal (tangents under 1e-9 px a sample are roundoff)
+        s = sign / length if length > 1e-9 else np.nan
         n[i, 0] = t[i, 1] * s
         n[i, 1] = -t[i, 0] * s
     return n
