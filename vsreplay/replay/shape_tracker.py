@@ -355,9 +355,7 @@ class ShapeTracker:
         c = self.cfg
         if len(self.pt_cur) < 8:
             return False
-        A, t = bspline.affine_of(self.kf.x[:6])
-        A0, t0 = bspline.affine_of(x_prev)
-        guess = (self.pt_cur - self.centre - t0) @ (A @ np.linalg.inv(A0)).T + self.centre + t
+        guess = apply_homography(self._affine_increment(self.kf.x[:6], x_prev), self.pt_cur)
         h, w = self._g8.shape
         both = np.vstack([self.pt_cur, guess])
         x0, y0 = np.clip(np.floor(both.min(axis=0) - c.flow_margin_px), 0, [w, h]).astype(int)
@@ -384,7 +382,7 @@ class ShapeTracker:
         return len(self.pt_cur) >= 8
 
     def _points_update(self):
-        """The points' homography from the template (RANSAC) as a measurement of the
+        """The points' homography from the template (USAC) as a measurement of the
         whole shape vector: the affine fit of the template contour it maps. (Template to
         image, not frame to frame: an increment would carry the last frame's error on,
         and under occlusion that drifts -- occlusion-sweep failed 0.9 times per 100
