@@ -435,3 +435,29 @@ def test_curve_normals_of_a_collapsed_curve_are_nan():
     sp = bspline.ClosedBSpline(8, 32)
     n = robust.curve_normals(sp.dB @ np.linalg.pinv(sp.B), np.tile([10.0, 20.0], (32, 1)))
     assert np.isnan(n).all()
+
+
+def test_robust_update_is_irls_over_the_covariance_form_update():
+    rng = np.random.default_rng(12)
+    n, m = 12, 60
+    x = rng.normal(size=n)
+    L = rng.normal(size=(n, n))
+    P = L @ L.T + n * np.eye(n)
+    H = np.zeros((m, n))
+    H[:, :6] = rng.normal(size=(m, 6))
+    z = H @ x + rng.normal(0, 1.0, m)
+    z[[4, 17, 33]] += [25.0, -40.0, 60.0]  # gross outliers
+    got_x, got_P, got_nis, got_dof = kalman.update_robust(x, P, z, H, 1.0, 4.685)
+    # the same IRLS by hand, each pass the standard (covariance form) update
+    w = np.ones(m)
+    for _ in range(3):
+        keep = w > 1e-6
+        xp, Pp, _, nis = kalman.update(x, P, z[keep], H[keep], 1.0 / w[keep])
+        r = z - H @ xp
+        scale = max(1.4826 * np.median(np.abs(r - np.median(r))), 1.0)
+        q = r / (4.685 * scale)
+        w = np.where(np.abs(q) < 1, (1 - q**2) ** 2, 0.0)
+    np.testing.assert_allclose(got_x, xp, atol=1e-9)
+    np.testing.assert_allclose(got_P, Pp, atol=1e-9)
+    assert got_nis == pytest.approx(nis, rel=1e-9)
+    assert got_dof == int(keep.sum()) and got_dof <= m - 3  # the outliers are out
