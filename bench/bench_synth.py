@@ -25,22 +25,22 @@ from pathlib import Path
 
 import numpy as np
 
-from vsreplay.synth.generate import _render_frame, _Sequence, generate
-from vsreplay.synth.render import Renderer
+from vsreplay.synth.generate import generate
 from vsreplay.synth.scenarios import load_scenario
+from vsreplay.synth.session import RenderSession
 
 
 def bare_loop(spec, frames, depth=False):
     """Frames/s of rendering the scenario's frames and nothing else (warm renderer)."""
-    seq = _Sequence(spec)
-    plans = [seq.plan(k) for k in range(frames)]
-    with Renderer(seq.scene, seq.camera) as r:
+    with RenderSession(spec) as seq:
+        plans = [seq.plan(k, seq.trajectory_pose(k)) for k in range(frames)]
+        r = seq.renderer
         if depth:  # pyrender's own readback: colour and linearised depth
             def one(p):
                 return r.render(p.cam2world, p.occluder_poses, depth=True)
         else:
             def one(p):
-                return _render_frame(r, seq, p)
+                return seq.render(p)
         for p in plans[:3]:
             one(p)
         t0 = time.perf_counter()

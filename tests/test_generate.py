@@ -5,13 +5,9 @@ import pytest
 
 from vsreplay.errors import SpecError
 from vsreplay.geometry import se3
-from vsreplay.synth.generate import (
-    add_noise,
-    camera_from_spec,
-    trajectory_from_spec,
-    with_image_size,
-)
+from vsreplay.synth.generate import with_image_size
 from vsreplay.synth.scenarios import load_scenario
+from vsreplay.synth.session import add_noise, camera_from_spec, trajectory_from_spec
 
 
 @pytest.mark.parametrize("std", [1.0, 2.0, 5.0])

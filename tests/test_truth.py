@@ -9,9 +9,9 @@ from scipy.ndimage import map_coordinates
 from vsreplay.dataset import OCCLUDED, OUTSIDE, open_dataset
 from vsreplay.geometry import homography
 from vsreplay.synth import render
-from vsreplay.synth.generate import _Sequence
 from vsreplay.synth.scenarios import load_scenario
 from vsreplay.synth.scene import Scene, SceneObject, Surface
+from vsreplay.synth.session import RenderSession
 
 pytestmark = pytest.mark.render
 
@@ -47,15 +47,15 @@ def _straight(uv, max_turn_deg):
 @pytest.mark.parametrize("name", ["book-clean", "leaf-clutter-shadows", "perspective-strong"])
 def test_true_contour_lies_on_the_rendered_silhouette_edge(name):
     spec, _ = load_scenario(name, ["frames=5"])
-    seq = _Sequence(spec)
+    seq = RenderSession(spec)
     target = seq.scene.get("target")
     white = SceneObject("target", "target", target.vertices, target.faces, None, Surface())
     cam = seq.camera
     assert (cam.width, cam.height) == (640, 480)
     offsets = []
     with render.Renderer(Scene((white,), ()), cam) as r:
-        for k in range(seq.T):
-            plan = seq.plan(k)
+        for k in range(seq.frames):
+            plan = seq.plan(k, seq.trajectory_pose(k))
             img = r.render(plan.cam2world, flat=True, depth=False).color[..., 0]
             uv = plan.truth.contour_uv
             m = 6.0
@@ -107,12 +107,12 @@ def test_occlusion_flags_agree_with_the_rendered_visibility():
     # target, where the renderer's ids show the target or what hides it; samples whose
     # geometric visibility changes over those 2 px (an occluder edge) are left out.
     spec, _ = load_scenario("occlusion-sweep", ["frames=11"])
-    seq = _Sequence(spec)
+    seq = RenderSession(spec)
     target_id = [o.name for o in seq.scene.objects].index("target") + 1
     agree, total, fractions = 0, 0, []
     with render.Renderer(seq.scene, seq.camera) as r:
         for k in (3, 5, 7):
-            plan = seq.plan(k)
+            plan = seq.plan(k, seq.trajectory_pose(k))
             ids = r.render_ids(plan.cam2world, plan.occluder_poses)
             uv, flags = plan.truth.contour_uv, plan.truth.contour_flags
             centre = uv.mean(axis=0)

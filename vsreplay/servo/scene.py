@@ -50,7 +50,16 @@ class ServoScene:
         return self.has_points and bool(np.all(np.abs(self.points_obj[:, 2]) < 1e-12))
 
 
-def scene_from_spec(spec, desired_cam2world, contour_samples=256):
+CONTOUR_SAMPLES = 256
+
+
+def contour_step(n_samples, contour_samples=CONTOUR_SAMPLES):
+    """Every how many samples of an outline of ``n_samples`` the servo keeps (about
+    ``contour_samples`` of them; see :func:`scene_from_spec`)."""
+    return max(1, n_samples // contour_samples)
+
+
+def scene_from_spec(spec, desired_cam2world, contour_samples=CONTOUR_SAMPLES):
     """The :class:`ServoScene` of a synth :class:`~vsreplay.synth.spec.ScenarioSpec`.
 
     Parameters
@@ -62,7 +71,7 @@ def scene_from_spec(spec, desired_cam2world, contour_samples=256):
         moments of a 256-gon of a smooth outline differ from those of the 1024-gon by
         < 1e-4 relative, and are 4x cheaper per servo step.
     """
-    from vsreplay.synth.generate import camera_from_spec
+    from vsreplay.synth.session import camera_from_spec
     from vsreplay.synth.world import target_geometry
 
     geom = target_geometry(spec)
@@ -71,7 +80,7 @@ def scene_from_spec(spec, desired_cam2world, contour_samples=256):
     points = geom.points_obj if geom.points_obj is not None else geom.corners_obj
     contour = None
     if geom.kind not in ("tetrahedron", "square5") and len(geom.contour_obj) >= 3:
-        step = max(1, len(geom.contour_obj) // contour_samples)
+        step = contour_step(len(geom.contour_obj), contour_samples)
         contour = np.ascontiguousarray(geom.contour_obj[::step])
     return ServoScene(geom.kind, camera, stereo,
                       None if points is None else np.asarray(points, dtype=np.float64),

@@ -38,6 +38,7 @@ class Control(_Model):
     min_manipulability: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] = 1e-9
     damping: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 1e-3
     stop_out_of_view: bool = True
+    on_lost: Literal["stop", "hold"] = "stop"
 
 
 class Noise(_Model):
@@ -137,7 +138,7 @@ def synth_scenario(spec, base_dir):
 
 def pose_matrix(pose):
     """The 4x4 ``A2B`` of a spec Pose (``t_m``, ``thetau_deg`` or ``look_at_m``)."""
-    from vsreplay.synth.generate import pose_from_spec
+    from vsreplay.synth.session import pose_from_spec
 
     return pose_from_spec(pose)
 
@@ -145,7 +146,7 @@ def pose_matrix(pose):
 def trajectory_ends(synth_spec):
     """Initial and desired ``cam2world`` of a synth scenario's trajectory (geodesic or
     keyframes); SpecError for other kinds."""
-    from vsreplay.synth.generate import trajectory_from_spec
+    from vsreplay.synth.session import trajectory_from_spec
 
     tr = synth_spec.trajectory
     if tr.kind not in ("geodesic", "keyframes"):

@@ -1,5 +1,7 @@
 """Generate a dataset from a scenario spec: plan, render, measure, write.
 
+The frames come from a :class:`~vsreplay.synth.session.RenderSession` driven along the
+scenario's trajectory (the servo twin drives the same session with a robot's poses).
 Three stages overlap: a planning thread computes each frame's camera and
 occluder poses and its ground truth, the calling thread renders (llvmpipe
 uses both cores), and a writing thread adds sensor noise, encodes the PNGs and
@@ -11,202 +13,19 @@ the stages interleave.
 import platform
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
-from functools import lru_cache
 from importlib import metadata
-from pathlib import Path
 
-import cv2
 import numpy as np
-from scipy.special import ndtri
 
 import vsreplay
 from vsreplay.dataset.format import FORMAT, FORMAT_VERSION, truth_units
 from vsreplay.dataset.writer import DatasetWriter, check_dataset_destination
 from vsreplay.errors import SpecError
-from vsreplay.fileio import sha256_file
-from vsreplay.geometry import se3
-from vsreplay.geometry.camera import PinholeCamera, StereoRig
-from vsreplay.synth import trajectory
-from vsreplay.synth.occlusion import make_controllers
-from vsreplay.synth.truth import dot_meshes, frame_truth, scene_occluders
-from vsreplay.synth.world import build_world, child_rng
+from vsreplay.synth.session import RenderSession, camera_from_spec
 
 LOOKAHEAD = 3
 _PACKAGES = ("numpy", "scipy", "opencv-python-headless", "trimesh", "pyrender", "PyOpenGL",
              "pyarrow", "pydantic")
-
-
-def camera_from_spec(spec):
-    """The :class:`PinholeCamera` of a spec (principal point defaults to the centre)."""
-    c = spec.camera
-    cx = (c.width - 1) / 2.0 if c.cx is None else c.cx
-    cy = (c.height - 1) / 2.0 if c.cy is None else c.cy
-    return PinholeCamera(c.fx, c.fy, cx, cy, c.width, c.height)
-
-
-def pose_from_spec(p):
-    """The 4x4 ``A2B`` of a spec :class:`~vsreplay.synth.spec.Pose` (``t_m`` and ``thetau_deg``
-    or ``look_at_m``): a camera's ``cam2world``, a robot base's ``base2world``."""
-    if p.look_at_m is None:
-        return se3.pose_from_thetau(np.asarray(p.t_m), np.deg2rad(p.thetau_deg or (0, 0, 0)))
-    return se3.look_at(p.t_m, p.look_at_m, np.deg2rad(p.roll_deg))
-
-
-def trajectory_from_spec(spec, base_dir=None, allow_outside=False):
-    """The camera trajectory and desired pose of a spec.
-
-    Parameters
-    ----------
-    spec : ScenarioSpec
-    base_dir : Path, optional
-        Folder relative to which a TUM ``path`` is read (the spec file's).
-    allow_outside : bool
-        Read a TUM file outside ``base_dir`` (refused by default: a spec names only
-        files beside it, unless the user says otherwise).
-
-    Returns
-    -------
-    traj : object with ``pose(t)`` (see :mod:`vsreplay.synth.trajectory`)
-    desired : ndarray, shape (4, 4)
-        The desired (reference) ``cam2world``.
-    inputs : dict
-        sha256 of files the trajectory was read from, by spec field.
-    input_paths : list of Path
-        Those files.
-    """
-    tr = spec.trajectory
-    duration = max(spec.frames - 1, 1) / spec.fps
-    inputs, input_paths = {}, []
-    if tr.kind == "geodesic":
-        traj = trajectory.geodesic(pose_from_spec(tr.initial), pose_from_spec(tr.desired),
-                                   duration, tr.profile, tr.interpolation)
-        desired = pose_from_spec(tr.desired)
-    elif tr.kind == "keyframes":
-        traj = trajectory.Keyframes(np.array([k.s for k in tr.keyframes]) * duration,
-                                    np.stack([pose_from_spec(k.pose) for k in tr.keyframes]),
-                                    tr.profile, tr.interpolation)
-        desired = pose_from_spec(tr.desired or tr.keyframes[-1].pose)
-    elif tr.kind == "random":
-        center = pose_from_spec(tr.center)
-        traj = trajectory.SmoothRandom(center, tr.amplitude_m, np.deg2rad(tr.amplitude_deg),
-                                       tr.bandwidth_hz, child_rng(spec.seed, "trajectory"))
-        desired = pose_from_spec(tr.desired) if tr.desired else center
-    else:
-        path = Path(tr.path)
-        if not path.is_absolute() and base_dir is not None:
-            path = Path(base_dir) / path
-        if base_dir is not None and not allow_outside:
-            root = Path(base_dir).resolve()
-            if root not in path.resolve().parents:
-                raise SpecError(f"trajectory.path {tr.path!r}: outside the spec's folder "
-                                f"{root}; a spec reads files beside it only (pass "
-                                f"--allow-outside-files to read it anyway)")
-        times, poses = trajectory.read_tum(path)
-        traj = trajectory.Sampled(times - times[0], poses)
-        desired = pose_from_spec(tr.desired) if tr.desired else poses[0]
-        inputs["trajectory.path"] = sha256_file(path)
-        input_paths.append(path)
-    if tr.shake is not None:
-        sh = tr.shake
-        traj = trajectory.Shake(traj, sh.amplitude_m, np.deg2rad(sh.amplitude_deg),
-                                sh.frequency_hz, sh.drift_m, child_rng(spec.seed, "trajectory", 1))
-    return traj, desired, inputs, input_paths
-
-
-@dataclass
-class _Plan:
-    index: int
-    time_s: float
-    cam2world: np.ndarray
-    occluder_poses: dict
-    truth: object
-
-
-class _Sequence:
-    """Everything needed to plan and render the frames of one spec."""
-
-    def __init__(self, spec, base_dir=None, allow_outside=False):
-        self.spec = spec
-        self.camera = camera_from_spec(spec)
-        self.stereo = StereoRig(self.camera, spec.stereo.baseline_m) if spec.stereo else None
-        self.scene, self.geom = build_world(spec)
-        self.traj, self.desired, self.inputs, self.input_paths = trajectory_from_spec(
-            spec, base_dir, allow_outside)
-        self.controllers = make_controllers(spec, self.scene)
-        self.dots = dot_meshes(self.scene)
-        self.T = spec.frames
-        self.times = np.arange(self.T) / spec.fps
-        self.poses = self.traj.pose(self.times)
-
-    def sub_times(self, t):
-        c = self.spec.camera
-        if c.blur_samples == 1 or c.exposure_s == 0:
-            return np.array([t])
-        return t + (np.arange(c.blur_samples) / (c.blur_samples - 1) - 0.5) * c.exposure_s
-
-    def plan(self, k, cam2world=None, occluders=True):
-        cam2world = self.poses[k] if cam2world is None else cam2world
-        s = k / (self.T - 1) if self.T > 1 else 0.0
-        poses = {}
-        if occluders:
-            for i, ctl in enumerate(self.controllers):
-                poses[f"occluder{i}"] = ctl.pose(s, cam2world, self.geom.contour_obj)
-        occ = scene_occluders(self.scene, poses)
-        truth = frame_truth(k, self.times[k], self.camera, cam2world,
-                            self.desired, self.geom, occ, self.stereo, self.dots)
-        return _Plan(k, float(self.times[k]), cam2world, poses, truth)
-
-
-def _render_frame(renderer, seq, plan):
-    """Colour image(s) of a planned frame, averaged over the exposure (motion blur)."""
-    ts = seq.sub_times(plan.time_s)
-    poses = seq.traj.pose(ts) if len(ts) > 1 else [plan.cam2world]
-    views = [np.eye(4)] if seq.stereo is None else [np.eye(4), seq.stereo.right2left]
-    images = []
-    for view in views:
-        acc = None
-        for P in poses:
-            img = renderer.render(P @ view, plan.occluder_poses, depth=False).color
-            acc = img.astype(np.float32) if acc is None else acc + img
-        images.append(img if len(poses) == 1 else np.round(acc / len(poses)).astype(np.uint8))
-    return images
-
-
-@lru_cache(maxsize=8)
-def _noise_levels(std):
-    """Gray-level steps of Gaussian noise by inverse CDF: ``rint(std * Phi^-1(u))`` for the
-    65536 16-bit uniform values ``u`` (so the tails are cut at 4.3 sigma), int16."""
-    z = ndtri((np.arange(65536) + 0.5) / 65536.0)
-    return np.rint(std * z).astype(np.int16)
-
-
-def add_noise(image, std, rng):
-    """Add Gaussian sensor noise of ``std`` gray levels to a uint8 image, rounding and clipping.
-
-    Because the image is integer, ``rint(image + n) = image + rint(n)``: the noise
-    is drawn as 16-bit uniform integers mapped through :func:`_noise_levels`,
-    three times faster than drawing normal floats.
-    """
-    u = rng.integers(0, 65536, size=image.shape, dtype=np.uint16)
-    noisy = _noise_levels(float(std))[u]
-    noisy += image
-    return np.clip(noisy, 0, 255).astype(np.uint8)
-
-
-def _finish_image(spec, image, rng):
-    """Gray conversion and sensor noise (uint8 in, uint8 out)."""
-    if spec.camera.color == "gray":
-        image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
-    if spec.camera.noise_std > 0:
-        image = add_noise(image, spec.camera.noise_std, rng)
-    return image
-
-
-def _target_mask(renderer, scene, plan):
-    ids = renderer.render_ids(plan.cam2world, plan.occluder_poses)
-    target = [i + 1 for i, o in enumerate(scene.objects) if o.role in ("target", "dot")]
-    return (np.isin(ids, target) * 255).astype(np.uint8)
 
 
 def _gl_version(renderer):
@@ -230,21 +49,35 @@ def generator_packages():
     return out
 
 
-def _manifest(seq, renderer, reference_truth, first_row):
-    spec, cam = seq.spec, seq.camera
+def dataset_manifest(session, reference_truth, first_row, frames, fps=None):
+    """The manifest of a dataset rendered by ``session`` (without its file list).
+
+    Parameters
+    ----------
+    session : RenderSession
+    reference_truth : FrameTruth
+        Truth of the desired view (no occluders).
+    first_row : dict
+        The first frame's truth row (its columns give the table's units).
+    frames : int
+        Frames written.
+    fps : float, optional
+        Frame rate (default: the spec's).
+    """
+    seq, spec, cam = session, session.spec, session.camera
     g = seq.geom
     return {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
-        "generator": {"packages": generator_packages(), "gl": _gl_version(renderer)},
+        "generator": {"packages": generator_packages(), "gl": _gl_version(session.renderer)},
         "scenario": spec.name,
         "spec": spec.resolved(),
         "inputs": seq.inputs,
         "seed": spec.seed,
         "seed_streams": "numpy SeedSequence(seed, spawn_key=(stream, ...)), see "
                         "vsreplay.synth.world.SEED_STREAMS",
-        "frames": seq.T,
-        "fps": spec.fps,
+        "frames": int(frames),
+        "fps": spec.fps if fps is None else float(fps),
         "camera": {"K": cam.K.tolist(), "width": cam.width, "height": cam.height,
                    "color": spec.camera.color, "convention": "OpenCV; pixel centres at "
                    "integer (u, v), (0, 0) the top-left pixel's centre"},
@@ -298,40 +131,45 @@ def generate(spec, out_dir, *, base_dir=None, force=False, progress=None, inputs
     Path
         The dataset folder.
     """
-    from vsreplay.synth.render import Renderer
-
     check_dataset_destination(out_dir, force, inputs)
-    seq = _Sequence(spec, base_dir, allow_outside)
-    inputs = [*inputs, *seq.input_paths]
-    reference = seq.plan(0, cam2world=seq.desired, occluders=False)
-    first = seq.plan(0)
-    with DatasetWriter(out_dir, seq.T, len(seq.geom.contour_obj), stereo=seq.stereo is not None,
-                       force=force, png_compression=spec.output.png_compression,
+    with RenderSession(spec, base_dir, allow_outside) as session:
+        return _generate(session, out_dir, force, progress, [*inputs, *session.input_paths])
+
+
+def _generate(session, out_dir, force, progress, inputs):
+    spec, T = session.spec, session.frames
+    poses = session.traj.pose(np.arange(T) / spec.fps)
+    reference = session.plan(0, session.desired, occluders=False)
+    first = session.plan(0, poses[0])
+    offsets = session.exposure_offsets()
+
+    def exposure(plan):
+        return session.traj.pose(plan.time_s + offsets) if len(offsets) > 1 else None
+
+    with DatasetWriter(out_dir, T, len(session.geom.contour_obj),
+                       stereo=session.stereo is not None, force=force,
+                       png_compression=spec.output.png_compression,
                        png_strategy=spec.output.png_strategy,
-                       masks=spec.output.masks, inputs=inputs) as writer, \
-            Renderer(seq.scene, seq.camera) as renderer:
-        ref_img = renderer.render(seq.desired, {}, depth=False).color
-        writer.write_image("reference.png", _finish_image(spec, ref_img,
-                                                          child_rng(spec.seed, "noise", 1, 0)))
-        writer.write_array("contours/samples_obj.npy", seq.geom.contour_obj)
+                       masks=spec.output.masks, inputs=inputs) as writer:
+        writer.write_image("reference.png", session.reference_image())
+        writer.write_array("contours/samples_obj.npy", session.geom.contour_obj)
         writer.write_array("contours/reference_uv.npy", reference.truth.contour_uv)
 
         def write(plan, images, mask):
-            rng = child_rng(spec.seed, "noise", 0, plan.index)
-            writer.write_frame(plan.index, [_finish_image(spec, im, rng) for im in images],
-                               plan.truth, mask)
+            writer.write_frame(plan.index, session.finish(plan.index, images), plan.truth, mask)
 
         with ThreadPoolExecutor(1, "vsreplay-plan") as planner, \
                 ThreadPoolExecutor(1, "vsreplay-write") as out:
             plans = deque([planner.submit(lambda: first)]
-                          + [planner.submit(seq.plan, k) for k in range(1, min(LOOKAHEAD, seq.T))])
+                          + [planner.submit(session.plan, k, poses[k])
+                             for k in range(1, min(LOOKAHEAD, T))])
             writes = deque()
-            for k in range(seq.T):
+            for k in range(T):
                 plan = plans.popleft().result()
-                if k + LOOKAHEAD < seq.T:
-                    plans.append(planner.submit(seq.plan, k + LOOKAHEAD))
-                images = _render_frame(renderer, seq, plan)
-                mask = _target_mask(renderer, seq.scene, plan) if spec.output.masks else None
+                if k + LOOKAHEAD < T:
+                    plans.append(planner.submit(session.plan, k + LOOKAHEAD, poses[k + LOOKAHEAD]))
+                images = session.render(plan, exposure(plan))
+                mask = session.target_mask(plan) if spec.output.masks else None
                 writes.append(out.submit(write, plan, images, mask))
                 while len(writes) > LOOKAHEAD:
                     writes.popleft().result()
@@ -339,7 +177,7 @@ def generate(spec, out_dir, *, base_dir=None, force=False, progress=None, inputs
                     progress(k + 1)
             for w in writes:
                 w.result()
-        return writer.finish(_manifest(seq, renderer, reference.truth, first.truth.row))
+        return writer.finish(dataset_manifest(session, reference.truth, first.truth.row, T))
 
 
 def with_image_size(spec, width, height):

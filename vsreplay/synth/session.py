@@ -1,0 +1,318 @@
+"""A render session: a scenario's scene built once, rendered at camera poses given one by one.
+
+Dataset generation drives it along the scenario's trajectory (planning ahead in a thread);
+the servo twin drives it with the robot's pose of each step. Both go through the same
+three calls, so a dataset and a servo run of the same scenario render the same pixels at
+the same pose:
+
+1. :meth:`RenderSession.plan` -- the occluders' poses and the frame's ground truth
+   (contours, homography, poses, visibility) at a ``cam2world``;
+2. :meth:`RenderSession.render` -- the colour image(s) of a plan (left and right of a
+   stereo rig), averaged over the exposure when the camera has motion blur;
+3. :meth:`RenderSession.finish` -- gray conversion and sensor noise, with the noise seed of
+   the frame index (``child_rng(seed, "noise", 0, k)``), so a frame's bytes depend on the
+   spec, the seed, the index and the pose only.
+
+The occluders follow their schedule over the scenario's frame count: at frame ``k`` the
+schedule's position is ``k / (T - 1)``, held at 1 past the last frame (a servo run longer
+than the scenario keeps the occluders where the scenario ends them).
+"""
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import cv2
+import numpy as np
+from scipy.special import ndtri
+
+from vsreplay.errors import SpecError
+from vsreplay.fileio import sha256_file
+from vsreplay.geometry import se3
+from vsreplay.geometry.camera import PinholeCamera, StereoRig
+from vsreplay.synth import trajectory
+from vsreplay.synth.occlusion import make_controllers
+from vsreplay.synth.truth import dot_meshes, frame_truth, scene_occluders
+from vsreplay.synth.world import build_world, child_rng
+
+
+def camera_from_spec(spec):
+    """The :class:`PinholeCamera` of a spec (principal point defaults to the centre)."""
+    c = spec.camera
+    cx = (c.width - 1) / 2.0 if c.cx is None else c.cx
+    cy = (c.height - 1) / 2.0 if c.cy is None else c.cy
+    return PinholeCamera(c.fx, c.fy, cx, cy, c.width, c.height)
+
+
+def pose_from_spec(p):
+    """The 4x4 ``A2B`` of a spec :class:`~vsreplay.synth.spec.Pose` (``t_m`` and ``thetau_deg``
+    or ``look_at_m``): a camera's ``cam2world``, a robot base's ``base2world``."""
+    if p.look_at_m is None:
+        return se3.pose_from_thetau(np.asarray(p.t_m), np.deg2rad(p.thetau_deg or (0, 0, 0)))
+    return se3.look_at(p.t_m, p.look_at_m, np.deg2rad(p.roll_deg))
+
+
+def trajectory_from_spec(spec, base_dir=None, allow_outside=False):
+    """The camera trajectory and desired pose of a spec.
+
+    Parameters
+    ----------
+    spec : ScenarioSpec
+    base_dir : Path, optional
+        Folder relative to which a TUM ``path`` is read (the spec file's).
+    allow_outside : bool
+        Read a TUM file outside ``base_dir`` (refused by default: a spec names only
+        files beside it, unless the user says otherwise).
+
+    Returns
+    -------
+    traj : object with ``pose(t)`` (see :mod:`vsreplay.synth.trajectory`)
+    desired : ndarray, shape (4, 4)
+        The desired (reference) ``cam2world``.
+    inputs : dict
+        sha256 of files the trajectory was read from, by spec field.
+    input_paths : list of Path
+        Those files.
+    """
+    tr = spec.trajectory
+    duration = max(spec.frames - 1, 1) / spec.fps
+    inputs, input_paths = {}, []
+    if tr.kind == "geodesic":
+        traj = trajectory.geodesic(pose_from_spec(tr.initial), pose_from_spec(tr.desired),
+                                   duration, tr.profile, tr.interpolation)
+        desired = pose_from_spec(tr.desired)
+    elif tr.kind == "keyframes":
+        traj = trajectory.Keyframes(np.array([k.s for k in tr.keyframes]) * duration,
+                                    np.stack([pose_from_spec(k.pose) for k in tr.keyframes]),
+                                    tr.profile, tr.interpolation)
+        desired = pose_from_spec(tr.desired or tr.keyframes[-1].pose)
+    elif tr.kind == "random":
+        center = pose_from_spec(tr.center)
+        traj = trajectory.SmoothRandom(center, tr.amplitude_m, np.deg2rad(tr.amplitude_deg),
+                                       tr.bandwidth_hz, child_rng(spec.seed, "trajectory"))
+        desired = pose_from_spec(tr.desired) if tr.desired else center
+    else:
+        path = Path(tr.path)
+        if not path.is_absolute() and base_dir is not None:
+            path = Path(base_dir) / path
+        if base_dir is not None and not allow_outside:
+            root = Path(base_dir).resolve()
+            if root not in path.resolve().parents:
+                raise SpecError(f"trajectory.path {tr.path!r}: outside the spec's folder "
+                                f"{root}; a spec reads files beside it only (pass "
+                                f"--allow-outside-files to read it anyway)")
+        times, poses = trajectory.read_tum(path)
+        traj = trajectory.Sampled(times - times[0], poses)
+        desired = pose_from_spec(tr.desired) if tr.desired else poses[0]
+        inputs["trajectory.path"] = sha256_file(path)
+        input_paths.append(path)
+    if tr.shake is not None:
+        sh = tr.shake
+        traj = trajectory.Shake(traj, sh.amplitude_m, np.deg2rad(sh.amplitude_deg),
+                                sh.frequency_hz, sh.drift_m, child_rng(spec.seed, "trajectory", 1))
+    return traj, desired, inputs, input_paths
+
+
+@dataclass
+class FramePlan:
+    """What is known of a frame before it is rendered.
+
+    Attributes
+    ----------
+    index : int
+        Frame (or servo step) index: the noise seed's.
+    time_s : float
+    cam2world : ndarray, shape (4, 4), float64
+    occluder_poses : dict of str to ndarray (4, 4)
+        ``obj2world`` of each moving occluder.
+    truth : FrameTruth
+    """
+
+    index: int
+    time_s: float
+    cam2world: np.ndarray
+    occluder_poses: dict
+    truth: object
+
+
+@lru_cache(maxsize=8)
+def _noise_levels(std):
+    """Gray-level steps of Gaussian noise by inverse CDF: ``rint(std * Phi^-1(u))`` for the
+    65536 16-bit uniform values ``u`` (so the tails are cut at 4.3 sigma), int16."""
+    z = ndtri((np.arange(65536) + 0.5) / 65536.0)
+    return np.rint(std * z).astype(np.int16)
+
+
+def add_noise(image, std, rng):
+    """Add Gaussian sensor noise of ``std`` gray levels to a uint8 image, rounding and clipping.
+
+    Because the image is integer, ``rint(image + n) = image + rint(n)``: the noise
+    is drawn as 16-bit uniform integers mapped through :func:`_noise_levels`,
+    three times faster than drawing normal floats.
+    """
+    u = rng.integers(0, 65536, size=image.shape, dtype=np.uint16)
+    noisy = _noise_levels(float(std))[u]
+    noisy += image
+    return np.clip(noisy, 0, 255).astype(np.uint8)
+
+
+def finish_image(spec, image, rng):
+    """Gray conversion and sensor noise of a rendered colour image (uint8 in, uint8 out)."""
+    if spec.camera.color == "gray":
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    if spec.camera.noise_std > 0:
+        image = add_noise(image, spec.camera.noise_std, rng)
+    return image
+
+
+class RenderSession:
+    """The scene of one scenario spec, rendered at any camera pose.
+
+    Parameters
+    ----------
+    spec : ScenarioSpec
+    base_dir : Path, optional
+        Folder of the spec file (for a TUM trajectory named in it).
+    allow_outside : bool
+        Let the spec read files outside its folder.
+
+    Attributes
+    ----------
+    camera : PinholeCamera
+    stereo : StereoRig or None
+    scene : Scene
+        The synthesizer's scene (objects, lights).
+    geom : TargetGeometry
+    traj : trajectory with ``pose(t)``
+        The scenario's own camera trajectory (dataset generation).
+    desired : ndarray, shape (4, 4)
+        The desired (reference) ``cam2world``.
+    frames : int
+        The scenario's frame count T (the occluders' schedule).
+
+    Notes
+    -----
+    Use as a context manager (or call :meth:`close`): the renderer holds an EGL context.
+    Planning (:meth:`plan`) needs no renderer and may run in another thread.
+    """
+
+    def __init__(self, spec, base_dir=None, allow_outside=False):
+        self.spec = spec
+        self.camera = camera_from_spec(spec)
+        self.stereo = StereoRig(self.camera, spec.stereo.baseline_m) if spec.stereo else None
+        self.scene, self.geom = build_world(spec)
+        self.traj, self.desired, self.inputs, self.input_paths = trajectory_from_spec(
+            spec, base_dir, allow_outside)
+        self.controllers = make_controllers(spec, self.scene)
+        self.dots = dot_meshes(self.scene)
+        self.frames = spec.frames
+        self._renderer = None
+
+    @property
+    def renderer(self):
+        """The :class:`~vsreplay.synth.render.Renderer`, opened on first use."""
+        if self._renderer is None:
+            from vsreplay.synth.render import Renderer
+
+            self._renderer = Renderer(self.scene, self.camera)
+        return self._renderer
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def frame_time(self, k):
+        """Time of frame ``k`` in the scenario, s."""
+        return k / self.spec.fps
+
+    def trajectory_pose(self, k):
+        """The scenario trajectory's ``cam2world`` at frame ``k``, shape (4, 4)."""
+        return self.traj.pose(np.array([self.frame_time(k)]))[0]
+
+    def plan(self, k, cam2world, time_s=None, occluders=True):
+        """The occluders' poses and the ground truth of frame ``k`` seen from ``cam2world``.
+
+        Parameters
+        ----------
+        k : int
+            Frame or servo step index.
+        cam2world : ndarray, shape (4, 4), float64
+        time_s : float, optional
+            The frame's time, s (default ``k / fps``).
+        occluders : bool
+            Place the moving occluders (False: the reference view, none).
+
+        Returns
+        -------
+        FramePlan
+
+        Raises
+        ------
+        SpecError
+            When the target is behind the camera.
+        """
+        time_s = self.frame_time(k) if time_s is None else float(time_s)
+        s = min(k / (self.frames - 1), 1.0) if self.frames > 1 else 0.0
+        poses = {}
+        if occluders:
+            for i, ctl in enumerate(self.controllers):
+                poses[f"occluder{i}"] = ctl.pose(s, cam2world, self.geom.contour_obj)
+        occ = scene_occluders(self.scene, poses)
+        truth = frame_truth(k, time_s, self.camera, cam2world, self.desired, self.geom, occ,
+                            self.stereo, self.dots)
+        return FramePlan(k, time_s, cam2world, poses, truth)
+
+    def exposure_offsets(self):
+        """Sub-frame times of the exposure relative to the frame's time, s, shape (S,)
+        (one zero without motion blur)."""
+        c = self.spec.camera
+        if c.blur_samples == 1 or c.exposure_s == 0:
+            return np.zeros(1)
+        return (np.arange(c.blur_samples) / (c.blur_samples - 1) - 0.5) * c.exposure_s
+
+    def render(self, plan, exposure_poses=None):
+        """Colour image(s) of a plan: ``[left]`` or ``[left, right]``, uint8 (H, W, 3).
+
+        Parameters
+        ----------
+        plan : FramePlan
+        exposure_poses : ndarray, shape (S, 4, 4), optional
+            ``cam2world`` at each of :meth:`exposure_offsets` (motion blur: the images are
+            averaged over them); None: the plan's pose only.
+        """
+        poses = [plan.cam2world] if exposure_poses is None or len(exposure_poses) == 1 \
+            else exposure_poses
+        views = [np.eye(4)] if self.stereo is None else [np.eye(4), self.stereo.right2left]
+        images = []
+        for view in views:
+            acc = None
+            for P in poses:
+                img = self.renderer.render(P @ view, plan.occluder_poses, depth=False).color
+                acc = img.astype(np.float32) if acc is None else acc + img
+            images.append(img if len(poses) == 1
+                          else np.round(acc / len(poses)).astype(np.uint8))
+        return images
+
+    def finish(self, k, images):
+        """The camera's output of frame ``k``: gray conversion and sensor noise (the noise
+        stream of frame ``k``), uint8."""
+        rng = child_rng(self.spec.seed, "noise", 0, k)
+        return [finish_image(self.spec, im, rng) for im in images]
+
+    def reference_image(self):
+        """The desired view without occluders, as the camera gives it (uint8)."""
+        img = self.renderer.render(self.desired, {}, depth=False).color
+        return finish_image(self.spec, img, child_rng(self.spec.seed, "noise", 1, 0))
+
+    def target_mask(self, plan):
+        """uint8 (H, W): 255 where the target (or a dot) is the visible surface."""
+        ids = self.renderer.render_ids(plan.cam2world, plan.occluder_poses)
+        target = [i + 1 for i, o in enumerate(self.scene.objects) if o.role in ("target", "dot")]
+        return (np.isin(ids, target) * 255).astype(np.uint8)
