@@ -39,6 +39,16 @@ BAD = [  # id, argv, message part
     ("bad-interaction-type", ["servo", "table1-ibvs", "--set", "control.dt_s='fast'"],
      "control.dt_s"),
     ("unknown-scenario", ["servo", "no-such-thing", "--law", "ibvs"], "no-such-thing"),
+    ("unknown-tracker", ["servo", "book-hybrid", "--source", "rendered:nosuch"],
+     "rendered:nosuch: no such tracker; known: seed"),
+    ("contour-tracker-on-dots", ["servo", "table1-ibvs", "--source", "rendered:klt"],
+     "a set of dots, which a contour tracker cannot follow"),
+    ("dot-tracker-on-contour", ["servo", "book-hybrid", "--source", "rendered:dots"],
+     "has no dots"),
+    ("empty-tracker", ["servo", "book-hybrid", "--source", "rendered:"],
+     "expected rendered or rendered:TRACKER"),
+    ("bad-on-lost", ["servo", "book-hybrid", "--set", "control.on_lost='wait'"],
+     "control.on_lost"),
 ]
 
 

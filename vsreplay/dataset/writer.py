@@ -162,20 +162,32 @@ class DatasetWriter:
         """Write a small ``.npy`` array at ``rel``."""
         np.save(self.tmp / rel, np.ascontiguousarray(array), allow_pickle=False)
 
-    def finish(self, manifest):
+    def finish(self, manifest, n_frames=None):
         """Write the truth table and the manifest, then move the folder into place.
+
+        Parameters
+        ----------
+        manifest : dict
+            The manifest without its file list.
+        n_frames : int, optional
+            Frames actually written (0..n_frames-1), when fewer than the writer was opened
+            for (a servo run that stopped before its step cap): the contour arrays are cut
+            to that length.
 
         Returns
         -------
         Path
             The final dataset folder.
         """
+        if n_frames is not None and n_frames < self.n_frames:
+            self._truncate(n_frames)
         missing = [i for i, r in enumerate(self._rows) if r is None]
         if missing:
             raise RuntimeError(f"frames never written: {missing[:5]}")
         _write_truth(self.tmp / "truth.parquet", self._rows, manifest["truth"]["units"])
-        self._uv.flush()
-        self._flags.flush()
+        for a in (self._uv, self._flags):
+            if isinstance(a, np.memmap):
+                a.flush()
         del self._uv, self._flags
         files = dict(self._hashes)
         for p in sorted(self.tmp.rglob("*")):
@@ -186,6 +198,14 @@ class DatasetWriter:
         text = json.dumps(manifest, indent=1, sort_keys=False, allow_nan=False) + "\n"
         (self.tmp / "manifest.json").write_text(text)
         return self._out.commit()
+
+    def _truncate(self, n):
+        uv, flags = np.array(self._uv[:n]), np.array(self._flags[:n])
+        self._release()
+        np.save(self.tmp / "contours/uv.npy", uv, allow_pickle=False)
+        np.save(self.tmp / "contours/flags.npy", flags, allow_pickle=False)
+        self._uv, self._flags = uv, flags
+        self._rows, self.n_frames = self._rows[:n], n
 
     def _release(self):
         for name in ("_uv", "_flags"):

@@ -21,7 +21,43 @@ UNITS = {
     "steps_out_of_view": "steps", "min_joint_margin": "fraction of range",
     "min_manipulability": "Jacobian units", "peak_linear_speed_mm_s": "mm/s",
     "peak_angular_speed_deg_s": "deg/s", "screw_smoothness": "(m/s)² + (rad/s)²",
+    "tracking_error_median_px": "px", "tracking_error_max_px": "px",
+    "feature_error_rms": "feature units", "steps_lost": "steps",
+    "steps_partly_occluded": "steps", "steps_partly_out_of_view": "steps",
 }
+
+#: Metrics of a run whose source measures (noise, a tracker); for ``truth`` the feature
+#: error is 0 and the others None.
+MEASURED = ("tracking_error_median_px", "tracking_error_max_px", "feature_error_rms",
+            "steps_lost", "steps_partly_occluded", "steps_partly_out_of_view")
+
+
+def measured_summary(result):
+    """What the measurement did along the path: the tracking error (px; the scorer's
+    alignment error, over the steps where it is defined), the RMS over steps of the
+    measured-minus-true feature vector, the steps where the source was lost, and the steps
+    with the target partly occluded or partly outside the image. None where the source
+    does not say."""
+    info = result.source_info or {}
+    out = dict.fromkeys(MEASURED)
+    err = info.get("tracking_error_px")
+    if err is not None:
+        finite = err[np.isfinite(err)]
+        out["tracking_error_median_px"] = float(np.median(finite)) if len(finite) else None
+        out["tracking_error_max_px"] = float(np.max(err[~np.isnan(err)])) \
+            if np.any(~np.isnan(err)) else None
+    if result.s_true is not None:
+        d = result.s - result.s_true
+        rows = np.all(np.isfinite(d), axis=1)
+        if rows.any():
+            out["feature_error_rms"] = float(np.sqrt(np.mean(np.sum(d[rows] ** 2, axis=1))))
+    if "tracker_lost" in info:
+        out["steps_lost"] = int(np.nansum(info["tracker_lost"]))
+    if "occluded_fraction" in info:
+        out["steps_partly_occluded"] = int(np.sum(info["occluded_fraction"] > 0))
+    if "inview_fraction" in info:
+        out["steps_partly_out_of_view"] = int(np.sum(info["inview_fraction"] < 1))
+    return out
 
 
 def deviation_from_segment(points, a, b):
@@ -91,4 +127,5 @@ def servo_summary(result, desired_cam2world, converged_tolerance=None):
         "peak_linear_speed_mm_s": 1e3 * float(np.max(np.linalg.norm(v[:, :3], axis=1))),
         "peak_angular_speed_deg_s": float(np.rad2deg(np.max(np.linalg.norm(v[:, 3:], axis=1)))),
         "screw_smoothness": float(np.sum(np.diff(v, axis=0) ** 2)) if len(v) > 1 else 0.0,
+        **measured_summary(r),
     }

@@ -5,7 +5,13 @@ A servo run folder::
     run.json        kind "servo", versions, the resolved spec, law, source, robot, the stop
                     reason and every metric as {value, unit}
     steps.parquet   one row per step: time, camera pose, screw, joint positions, features,
-                    error, image positions, border and joint-limit margins, events
+                    error, image positions, border and joint-limit margins, events; with a
+                    measuring source also the true features (s_true*) and the source's
+                    record (src_*: tracking error px, lost, occluded and in-view fractions,
+                    render and track times ms)
+    frames/         (rendered sources) the rendered steps as a dataset, format v1 with truth
+    tracked_contours.npy / tracked_points.npy
+                    (rendered sources) (K, N, 2) float64 px: the tracker's output per step
 """
 
 from pathlib import Path
@@ -23,20 +29,62 @@ from vsreplay.servo.scene import scene_from_spec
 
 SOURCES = {"truth": "exact features from the twin's pose",
            "noise:NAME": "a noise model on the image measurements, the geometry re-estimated "
-                         "from them (PnP, triangulation, homography); see the noise models"}
+                         "from them (PnP, triangulation, homography); see the noise models",
+           "rendered[:TRACKER]": "each step rendered from the twin's pose (the synth scene: "
+                                 "clutter, shadows, occluders, noise) and measured by a "
+                                 "tracker (default seed; dots for point targets); the "
+                                 "frames are saved as a dataset in the run folder",
+           "replay:RUN_DIR": "the errors of a replay run (a score run folder of a tracker "
+                             "on a dataset of the same target): an error model fitted to "
+                             "them (bias, covariance and lag-1 autocorrelation of the "
+                             "contour error's perspective components, lost spells) applied "
+                             "to the true features; its parameters go to run.json"}
 
 
-def make_source(spec, scene):
-    """The feature source a spec names; InputError if unknown."""
+def replay_run_dir(source):
+    """The run folder of a ``replay:RUN_DIR`` source (relative to the working folder)."""
+    path = source.split(":", 1)[1]
+    if not path:
+        raise InputError(f"source {source!r}: expected replay:RUN_DIR, a replay run folder")
+    return Path(path)
+
+
+def make_source(spec, scene, synth=None, synth_dir=None):
+    """The feature source a spec names; InputError if unknown.
+
+    Parameters
+    ----------
+    spec : ServoSpec
+    scene : ServoScene
+    synth : ScenarioSpec, optional
+        The synth scenario (needed by ``rendered``).
+    synth_dir : Path, optional
+        Its folder.
+    """
+    if spec.source == "rendered" or spec.source.startswith("rendered:"):
+        from vsreplay.servo.rendered import RenderedSource, parse_rendered
+
+        tracker = parse_rendered(spec.source)
+        if tracker == "seed" and scene.has_points and not scene.planar:
+            tracker = "dots"
+        return RenderedSource(scene, synth, tracker, spec.control.dt_s, synth_dir)
     if spec.source == "truth":
         return twin.TruthSource(scene)
+    if spec.source.startswith("replay:"):
+        from vsreplay.servo.errormodel import ReplayErrorSource, fit_error_model
+
+        model = fit_error_model(replay_run_dir(spec.source))
+        rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(2,)))
+        return ReplayErrorSource(scene, model, rng, measure.truth(scene, scene.desired_cam2world),
+                                 name=spec.source)
     if spec.source.startswith("noise:"):
         model = measure.noise_model(spec.source.split(":", 1)[1], spec.noise.sigma_px,
                                     spec.noise.dropout)
         rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(1,)))
         return twin.NoisySource(scene, model, rng, measure.truth(scene, scene.desired_cam2world))
     raise InputError(f"source {spec.source!r}: no such feature source; known: truth, "
-                     f"noise:NAME with NAME one of {', '.join(measure.NOISE_MODELS)}")
+                     f"noise:NAME with NAME one of {', '.join(measure.NOISE_MODELS)}, "
+                     f"rendered[:TRACKER], replay:RUN_DIR")
 
 
 def config_from_spec(spec):
@@ -48,7 +96,7 @@ def config_from_spec(spec):
         max_angular_speed_rad_s=None if c.max_angular_speed_deg_s is None
         else float(np.deg2rad(c.max_angular_speed_deg_s)),
         joint_limits=c.joint_limits, min_manipulability=c.min_manipulability,
-        damping=c.damping, stop_out_of_view=c.stop_out_of_view)
+        damping=c.damping, stop_out_of_view=c.stop_out_of_view, on_lost=c.on_lost)
 
 
 def make_robot(spec):
@@ -65,7 +113,7 @@ def make_robot(spec):
 def prepare(spec, base_dir):
     """Everything a run needs: ``(scene, law, source, config, initial state, robot,
     initial cam2world)``; InputError/SpecError on anything that does not fit."""
-    synth, _ = servo_spec.synth_scenario(spec, base_dir)
+    synth, synth_path = servo_spec.synth_scenario(spec, base_dir)
     ends = None
     if spec.initial is None or spec.desired is None:
         ends = servo_spec.trajectory_ends(synth)
@@ -74,7 +122,8 @@ def prepare(spec, base_dir):
     scene = scene_from_spec(synth, desired)
     law = laws.get_law(spec.law)
     laws.check_fits(law, scene)
-    source = make_source(spec, scene)
+    source = make_source(spec, scene, synth, None if synth_path is None else
+                         Path(synth_path).parent)
     robot = make_robot(spec)
     state = initial
     if robot is not None:
@@ -85,10 +134,40 @@ def prepare(spec, base_dir):
     return scene, law, source, config_from_spec(spec), state, robot, initial
 
 
-def run_spec(spec, base_dir="."):
-    """Run a servo spec; returns ``(result, summary, info)``."""
+def _run(scene, law, source, cfg, state, robot, frames_dir, name, progress):
+    """The loop, with a rendered source's session open (and its frames written to a
+    dataset at ``frames_dir`` when given)."""
+    from vsreplay.servo.rendered import FramesDataset, RenderedSource
+
+    def loop():
+        return twin.run_servo(scene, law, source, cfg, state, robot, progress=progress)
+
+    if not isinstance(source, RenderedSource):
+        return loop()
+    with source:
+        if frames_dir is None:
+            return loop()
+        with FramesDataset(frames_dir, source, cfg.max_steps + 1, name) as frames:
+            result = loop()
+            frames.finish(1.0 / cfg.dt_s)
+        return result
+
+
+def run_spec(spec, base_dir=".", frames_dir=None, progress=None):
+    """Run a servo spec; returns ``(result, summary, info)``.
+
+    Parameters
+    ----------
+    spec : ServoSpec
+    base_dir : path
+        Folder of the spec file.
+    frames_dir : Path, optional
+        Where a ``rendered`` source writes its frames as a dataset (None: not written).
+    progress : callable, optional
+        Called with 1 after each step.
+    """
     scene, law, source, cfg, state, robot, initial = prepare(spec, Path(base_dir))
-    result = twin.run_servo(scene, law, source, cfg, state, robot)
+    result = _run(scene, law, source, cfg, state, robot, frames_dir, spec.name, progress)
     summary = metrics.servo_summary(result, scene.desired_cam2world)
     info = {"law": {"name": law.name, "description": law.description,
                     "reference": law.reference, "units": law.units,
@@ -102,6 +181,9 @@ def run_spec(spec, base_dir="."):
                        else scene.stereo.baseline},
             "initial_cam2world": initial.tolist(),
             "desired_cam2world": scene.desired_cam2world.tolist(),
+            "frames": "frames" if frames_dir is not None and source.name.startswith(
+                "rendered") else None,
+            "error_model": source.model.to_json() if hasattr(source, "model") else None,
             "joint_names": None if robot is None else list(robot.joint_names),
             "joint_limits": None if robot is None else {
                 "q_min": robot.q_min.tolist(), "q_max": robot.q_max.tolist(),
@@ -124,6 +206,11 @@ def steps_table(result):
     for i in range(r.s.shape[1]):
         cols[f"s{i}"] = r.s[:, i]
         cols[f"e{i}"] = r.error[:, i]
+    if r.s_true is not None:
+        for i in range(r.s_true.shape[1]):
+            cols[f"s_true{i}"] = r.s_true[:, i]
+    for k, v in sorted((r.source_info or {}).items()):
+        cols[f"src_{k}"] = v
     cols["error_norm"] = r.error_norm
     for i in range(r.image_px.shape[1]):
         cols[f"p{i}_u"] = r.image_px[:, i, 0]
@@ -136,23 +223,61 @@ def steps_table(result):
     return pd.DataFrame(cols)
 
 
-def write_servo_run(out_dir, spec, result, summary, info, *, replace=False, inputs=()):
-    """Write a servo run folder atomically; returns the run.json content."""
-    run = {"kind": "servo", "servo_metric_version": metrics.SERVO_METRIC_VERSION,
+def _run_document(spec, result, summary, info):
+    return {"kind": "servo", "servo_metric_version": metrics.SERVO_METRIC_VERSION,
            "vsreplay_version": vsreplay.__version__, "name": spec.name,
            "spec": spec.resolved(), **info, "stop_reason": result.stop_reason,
            "s_star": result.s_star.tolist(),
            "summary": {k: {"value": v, "unit": metrics.UNITS.get(k, "")}
                        for k, v in summary.items()}}
 
-    with AtomicDir(out_dir, inputs=inputs, replace=replace_if(replace, is_servo_run,
-                                                               "servo run folder"),
-                   what="servo run folder",
-                   exists_hint="use --force to replace it, or another --out") as out:
-        steps_table(result).to_parquet(out.tmp / "steps.parquet", index=False)
-        (out.tmp / "run.json").write_text(json_text(run))
+
+def _servo_dir(out_dir, replace, inputs):
+    return AtomicDir(out_dir, inputs=inputs, replace=replace_if(replace, is_servo_run,
+                                                                "servo run folder"),
+                     what="servo run folder",
+                     exists_hint="use --force to replace it, or another --out")
+
+
+def _write_into(folder, spec, result, summary, info):
+    run = _run_document(spec, result, summary, info)
+    steps_table(result).to_parquet(folder / "steps.parquet", index=False)
+    for name, array in sorted((result.source_arrays or {}).items()):
+        np.save(folder / f"{name}.npy", np.ascontiguousarray(array), allow_pickle=False)
+    (folder / "run.json").write_text(json_text(run))
+    return run
+
+
+def write_servo_run(out_dir, spec, result, summary, info, *, replace=False, inputs=()):
+    """Write a servo run folder atomically; returns the run.json content."""
+    with _servo_dir(out_dir, replace, inputs) as out:
+        run = _write_into(out.tmp, spec, result, summary, info)
         out.commit()
     return run
+
+
+def run_to_folder(spec, base_dir, out_dir, *, replace=False, inputs=(), progress=None,
+                  before_commit=None):
+    """Run a servo spec and write its run folder (with the rendered frames as a dataset in
+    ``frames/`` for a ``rendered`` source), atomically: nothing is left looking complete
+    if the run fails. ``before_commit(folder)`` is called with the complete partial folder
+    before it is moved into place (e.g. to add a recording).
+
+    Returns
+    -------
+    result : ServoResult
+    summary : dict
+    run : dict
+        The run.json content.
+    """
+    with _servo_dir(out_dir, replace, inputs) as out:
+        result, summary, info = run_spec(spec, base_dir, frames_dir=out.tmp / "frames",
+                                         progress=progress)
+        run = _write_into(out.tmp, spec, result, summary, info)
+        if before_commit is not None:
+            before_commit(out.tmp)
+        out.commit()
+    return result, summary, run
 
 
 def is_servo_run(path):

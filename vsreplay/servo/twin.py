@@ -55,6 +55,9 @@ class ServoConfig:
         Damping of the robot's pseudo-inverse, in the Jacobian's units.
     stop_out_of_view : bool
         Stop when a feature leaves the image (else count the steps out of view).
+    on_lost : {"stop", "hold"}
+        When the source measures nothing (a tracker lost): stop with "lost", or hold still
+        (zero screw) and wait for the features to come back, until the step cap.
     """
 
     gain: float = 0.5
@@ -71,6 +74,7 @@ class ServoConfig:
     min_manipulability: float = 1e-9
     damping: float = 1e-3
     stop_out_of_view: bool = True
+    on_lost: str = "stop"
 
     def gain_at(self, error_norm):
         """λ at ``‖e‖`` (1/s)."""
@@ -104,6 +108,12 @@ class ServoResult:
     joint_margin : ndarray, shape (K,): smallest normalised joint-limit margin (NaN: free)
     manipulability : ndarray, shape (K,) (NaN: free camera)
     events : list of str, one per row
+    s_true : ndarray, shape (K, k)
+        The features computed from the exact measurement (equal to ``s`` for ``truth``).
+    source_info : dict of str to ndarray (K,)
+        What the source says of each step (e.g. the tracking error, px); may be empty.
+    source_arrays : dict of str to ndarray (K, ...)
+        Larger per-step arrays of the source (e.g. the tracked contours); may be empty.
     """
 
     stop_reason: str
@@ -123,6 +133,32 @@ class ServoResult:
     manipulability: np.ndarray
     events: list
     converged_at: int | None
+    s_true: np.ndarray | None = None
+    source_info: dict | None = None
+    source_arrays: dict | None = None
+
+
+@dataclass(frozen=True)
+class StepState:
+    """What a source may know of the step it measures.
+
+    Attributes
+    ----------
+    k : int
+        Step index.
+    t_s : float
+        Time, s.
+    cam2world : ndarray, shape (4, 4)
+        The camera pose of the step.
+    screw : ndarray, shape (6,)
+        The screw applied over the previous step (m/s, rad/s): the camera's motion during
+        the exposure.
+    """
+
+    k: int
+    t_s: float
+    cam2world: np.ndarray
+    screw: np.ndarray
 
 
 class TruthSource:
@@ -133,7 +169,7 @@ class TruthSource:
     def __init__(self, scene):
         self.scene = scene
 
-    def measure(self, true):
+    def measure(self, true, step=None):
         """The Measurement the camera gives, from the exact one ``true`` of this step."""
         return true
 
@@ -146,7 +182,7 @@ class NoisySource:
         self.scene, self.model, self.rng, self.desired = scene, model, rng, desired
         self.name = f"noise:{model.name}"
 
-    def measure(self, true):
+    def measure(self, true, step=None):
         """The Measurement the camera gives, from the exact one ``true`` of this step."""
         return measure.estimate(self.scene, self.model.apply(true, self.rng), self.desired)
 
@@ -186,7 +222,7 @@ def _saturate(v, cfg):
 class _Recorder:
     def __init__(self):
         self.rows = {k: [] for k in ("t", "pose", "v", "s", "e", "en", "q", "img", "cen",
-                                     "margin", "jm", "manip", "event")}
+                                     "margin", "jm", "manip", "event", "s_true", "info")}
 
     def add(self, **kw):
         for k, v in kw.items():
@@ -240,7 +276,7 @@ class Controller:
         return v, ""
 
 
-def run_servo(scene, law, source, cfg, initial, robot=None):
+def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
     """Run one servo trial.
 
     Parameters
@@ -254,6 +290,8 @@ def run_servo(scene, law, source, cfg, initial, robot=None):
         (a robot: its initial joint positions)
     robot : Robot or None
         None: a free-flying camera.
+    progress : callable, optional
+        Called with 1 after each step.
 
     Returns
     -------
@@ -263,6 +301,8 @@ def run_servo(scene, law, source, cfg, initial, robot=None):
     state = np.array(initial, dtype=np.float64)
     rec = _Recorder()
     below, e0, reason, converged_at = 0, None, "step_cap", None
+    exact = isinstance(source, TruthSource)
+    v_prev = np.zeros(6)
     for k in range(cfg.max_steps + 1):
         q_k = state.copy()
         cam2world = robot.cam2world(state) if robot is not None else state
@@ -270,10 +310,13 @@ def run_servo(scene, law, source, cfg, initial, robot=None):
         uv, centroid, margin = _true_image(scene, true)
         jm = float(np.min(robot.limit_margin(state))) if robot is not None else np.nan
         manip = robot.manipulability(state) if robot is not None else np.nan
-        meas = source.measure(true)
+        meas = source.measure(true, StepState(k, k * cfg.dt_s, cam2world, v_prev))
         s, e, en = ctrl.error(meas)
-        event, v = "", np.zeros(6)
-        if e is None or not np.isfinite(en):
+        s_true = s if exact else ctrl.error(true)[0]
+        event, v, hold = "", np.zeros(6), False
+        if e is None and cfg.on_lost == "hold":
+            hold, event = True, "lost_hold"
+        elif e is None or not np.isfinite(en):
             reason = "lost" if e is None else "diverged"
         else:
             e0 = max(en, 1e-300) if e0 is None else e0
@@ -288,11 +331,11 @@ def run_servo(scene, law, source, cfg, initial, robot=None):
             elif robot is not None and manip < cfg.min_manipulability:
                 reason = "singularity"
         stop = reason != "step_cap" or k == cfg.max_steps
-        if not stop:
+        if not stop and not hold:
             v, status = ctrl.screw(meas, s, e, en)
             if status:
                 reason, stop = status, True
-        if not stop:
+        if not stop and not hold:
             v = _saturate(v, cfg)
             if robot is None:
                 state = state @ se3.exp(v * cfg.dt_s)
@@ -306,11 +349,18 @@ def run_servo(scene, law, source, cfg, initial, robot=None):
                 np.full_like(ctrl.s_star, np.nan), e=e if e is not None else
                 np.full_like(ctrl.s_star, np.nan), en=en, q=None if robot is None else q_k,
                 img=uv, cen=centroid,
-                margin=margin, jm=jm, manip=manip, event=event)
+                margin=margin, jm=jm, manip=manip, event=event,
+                s_true=s_true if s_true is not None else np.full_like(ctrl.s_star, np.nan),
+                info=dict(getattr(source, "last_info", None) or {}))
+        v_prev = v
+        if progress is not None:
+            progress(1)
         if stop:
             break
-    return _result(rec, reason, ctrl.s_star, robot is not None, converged_at if reason ==
-                   "converged" else None)
+    result = _result(rec, reason, ctrl.s_star, robot is not None, converged_at if reason ==
+                     "converged" else None)
+    result.source_arrays = source.arrays() if hasattr(source, "arrays") else {}
+    return result
 
 
 def _robot_step(robot, q, v, cfg):
@@ -341,4 +391,11 @@ def _result(rec, reason, s_star, has_robot, converged_at):
         q=np.array(r["q"]) if has_robot else None, image_px=np.array(r["img"]),
         centroid_px=np.array(r["cen"]), border_margin_px=np.array(r["margin"]),
         joint_margin=np.array(r["jm"]), manipulability=np.array(r["manip"]),
-        events=list(r["event"]), converged_at=converged_at)
+        events=list(r["event"]), converged_at=converged_at, s_true=np.array(r["s_true"]),
+        source_info=_info_columns(r["info"]))
+
+
+def _info_columns(infos):
+    """Per-step dicts of the source's record as columns (NaN where a step has no value)."""
+    keys = sorted({k for d in infos for k in d})
+    return {k: np.array([float(d.get(k, np.nan)) for d in infos]) for k in keys}

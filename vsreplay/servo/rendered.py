@@ -1,0 +1,323 @@
+"""The feature source ``rendered[:TRACKER]``: the servo loop closed through the renderer and
+a tracker.
+
+Each step renders the view from the twin's current camera pose with the synthesizer's
+scene (:class:`~vsreplay.synth.session.RenderSession`: clutter, shadows, occluders, sensor
+noise, motion blur from the camera's screw), and measures it:
+
+- a **planar contour target** (book, leaf, card): the tracker (``seed`` by default, or any
+  registered tracker) is initialised on the first view with the true contour and tracks
+  the following views; the features come from its output: the contour (moments) and the
+  homography desired -> current, ``G = H_track G_0`` with ``H_track`` the tracker's
+  (first view -> current) and ``G_0`` the true homography desired -> first view (the
+  tracker starts from the true contour, so its start is exact);
+- a **point target** (dots): the dot tracker of :mod:`vsreplay.servo.dots` finds each
+  dot's centroid near its last position (both images of a stereo rig); the pose comes
+  from PnP and the 3-D points from the pose or by stereo triangulation
+  (:func:`vsreplay.servo.measure.estimate`).
+
+A tracker that reports "lost" (or raises, or finds fewer dots than PnP needs) gives a
+Measurement without features: the twin stops with "lost", or holds still when asked to.
+Every step's true frame truth is kept beside the measurement: the tracking error in px (the
+scorer's alignment error: mean distance of the visible tracked samples to their true
+positions), the occluded and in-view fractions. The rendered frames and their truth go to
+a dataset (format v1) written by the caller.
+"""
+
+import time
+
+import numpy as np
+
+from vsreplay.errors import InputError, SpecError
+from vsreplay.geometry import se3
+from vsreplay.geometry.homography import normalize
+from vsreplay.servo import dots as dot_tracking
+from vsreplay.servo import measure
+from vsreplay.servo.scene import contour_step
+
+#: Columns of the per-step source record (``src_*`` in steps.parquet) and their units.
+INFO_UNITS = {"tracking_error_px": "px", "tracker_lost": "bool", "occluded_fraction": "1",
+              "inview_fraction": "1", "render_ms": "ms", "track_ms": "ms"}
+
+
+def parse_rendered(source):
+    """The tracker name of a ``rendered`` or ``rendered:TRACKER`` source string."""
+    name = source.split(":", 1)[1] if ":" in source else "seed"
+    if not name:
+        raise InputError(f"source {source!r}: expected rendered or rendered:TRACKER")
+    return name
+
+
+def check_tracker(name, scene):
+    """InputError when tracker ``name`` does not exist or cannot follow the scene's target."""
+    from vsreplay.replay.scoring import tracker_names
+
+    if scene.has_points and not scene.planar:
+        if name not in ("seed", "dots"):
+            raise InputError(f"source rendered:{name}: the target '{scene.kind}' is a set of "
+                             f"dots, which a contour tracker cannot follow; use "
+                             f"rendered:dots (the dot tracker)")
+        return
+    if name == "dots":
+        raise InputError(f"source rendered:dots: the target '{scene.kind}' has no dots; give "
+                         f"a contour tracker ({', '.join(tracker_names())})")
+    if name not in tracker_names():
+        raise InputError(f"source rendered:{name}: no such tracker; known: "
+                         f"{', '.join(tracker_names())} (and dots for point targets)")
+
+
+def _tracking_error(contour, truth):
+    """Mean distance (px) of the visible tracked samples to their true positions (NaN:
+    fewer than 2 visible samples); inf without a usable contour."""
+    vis = truth.contour_flags == 0
+    if vis.sum() < 2:
+        return float("nan")
+    if contour is None or not np.all(np.isfinite(contour[vis])):
+        return float("inf")
+    return float(np.mean(np.linalg.norm(contour[vis] - truth.contour_uv[vis], axis=1)))
+
+
+class RenderedSource:
+    """Measurements from rendered views through a tracker (see the module docstring).
+
+    Parameters
+    ----------
+    scene : ServoScene
+    synth_spec : ScenarioSpec
+        The scenario whose scene is rendered (target, clutter, lights, occluders, camera).
+    tracker : str
+        ``seed``, a baseline's name, or ``dots`` (point targets).
+    dt_s : float
+        Control period: the frame interval of the rendered sequence, s.
+    base_dir : Path, optional
+        Folder of the synth spec.
+    sink : callable, optional
+        ``sink(plan, images)`` receives every rendered step (the run's dataset writer).
+    """
+
+    def __init__(self, scene, synth_spec, tracker, dt_s, base_dir=None, sink=None):
+        check_tracker(tracker, scene)
+        self.scene, self.spec, self.tracker_name = scene, synth_spec, tracker
+        self.name = f"rendered:{tracker}"
+        self.dt_s, self.base_dir, self.sink = dt_s, base_dir, sink
+        self.session = None
+        self.last_info = {}
+        self._tracker = None
+        self._G0 = None
+        self._contours = []  # per step: the tracked contour at full resolution, or None
+
+    # ------------------------------------------------------------------ lifecycle
+    def open(self):
+        """Build the scene and the renderer (once)."""
+        from vsreplay.synth.session import RenderSession
+
+        if self.session is None:
+            self.session = RenderSession(self.spec, self.base_dir)
+            self.session.desired = np.array(self.scene.desired_cam2world)
+        return self.session
+
+    def close(self):
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+
+    def __enter__(self):
+        self.open()
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # ------------------------------------------------------------------ one step
+    def _exposure(self, cam2world, screw):
+        offsets = self.session.exposure_offsets()
+        if len(offsets) == 1:
+            return None
+        return np.stack([cam2world @ se3.exp(screw * tau) for tau in offsets])
+
+    def measure(self, true, step):
+        """The Measurement of the rendered view at ``step.cam2world`` (see the module
+        docstring); ``true`` (the exact one) is not used but for the record."""
+        session = self.open()
+        fps = 1.0 / self.dt_s
+        try:
+            plan = session.plan(step.k, step.cam2world, time_s=step.k / fps)
+        except SpecError:  # the target is behind the camera: nothing to see
+            self.last_info = {"tracking_error_px": np.inf, "tracker_lost": True,
+                              "occluded_fraction": np.nan, "inview_fraction": 0.0,
+                              "render_ms": 0.0, "track_ms": 0.0}
+            self._contours.append(None)
+            return measure.Measurement()
+        t0 = time.perf_counter()
+        images = session.finish(step.k, session.render(plan, self._exposure(step.cam2world,
+                                                                            step.screw)))
+        t1 = time.perf_counter()
+        if self.sink is not None:
+            self.sink(plan, images)
+        meas = self._track(step.k, plan, images)
+        t2 = time.perf_counter()
+        self._contours.append(self._last_contour)
+        self.last_info.update({"occluded_fraction": plan.truth.row["occluded_fraction"],
+                               "inview_fraction": plan.truth.row["inview_fraction"],
+                               "render_ms": (t1 - t0) * 1e3, "track_ms": (t2 - t1) * 1e3})
+        return meas
+
+    def arrays(self):
+        """Per-step arrays for the run folder: ``tracked_contours`` (K, N, 2) float64 px,
+        the tracker's contour at every step (NaN where it had none), for a contour
+        target; ``tracked_points`` (K, P, 2) px, the dot centroids, for a point target."""
+        rows = [c for c in self._contours if c is not None]
+        if not rows:
+            return {}
+        blank = np.full_like(rows[0], np.nan)
+        name = "tracked_contours" if self.scene.planar else "tracked_points"
+        return {name: np.stack([blank if c is None else c for c in self._contours])}
+
+    def _track(self, k, plan, images):
+        self._last_contour = None
+        if self.scene.planar:
+            return self._track_contour(k, plan, images[0])
+        return self._track_dots(k, plan, images)
+
+    def _track_contour(self, k, plan, image):
+        from vsreplay.replay.api import LOST
+        from vsreplay.replay.scoring import make_tracker_factory
+
+        truth = plan.truth
+        if k == 0 or self._tracker is None:
+            self._tracker = make_tracker_factory(self.tracker_name, fps=1.0 / self.dt_s)()
+            self._G0 = np.array([[truth.row[f"H_{i}{j}"] for j in range(3)] for i in range(3)])
+            try:
+                self._tracker.init(image, truth.contour_uv, self.session.camera)
+            except Exception:  # a tracker that cannot start is lost from the start
+                return self._lost(np.inf)
+            contour, H = truth.contour_uv, np.eye(3)
+        else:
+            try:
+                out = self._tracker.track(image)
+            except Exception:  # a tracker that raises is lost, never a crash of the run
+                return self._lost(np.inf)
+            if out.status == LOST or out.contour_px is None:
+                return self._lost(_tracking_error(out.contour_px, truth))
+            contour, H = out.contour_px, out.homography
+        err = _tracking_error(contour, truth)
+        self.last_info = {"tracking_error_px": err, "tracker_lost": False}
+        self._last_contour = np.array(contour, dtype=np.float64)
+        step = contour_step(len(contour))
+        G = None
+        if H is not None and np.all(np.isfinite(H)):
+            G = normalize(H @ self._G0)
+        return measure.Measurement(contour_px=np.ascontiguousarray(contour[::step]), G=G)
+
+    def _lost(self, err):
+        self.last_info = {"tracking_error_px": err, "tracker_lost": True}
+        return measure.Measurement()
+
+    def _track_dots(self, k, plan, images):
+        row = plan.truth.row
+        n = len(self.scene.points_obj)
+        truth_px = np.array([[row[f"point{i}_u"], row[f"point{i}_v"]] for i in range(n)])
+        if k == 0 or self._tracker is None:
+            right = None
+            if self.scene.stereo is not None:
+                right = np.array([[row[f"point{i}_u_r"], row[f"point{i}_v_r"]]
+                                  for i in range(n)])
+            self._tracker = dot_tracking.DotTracker(self.scene.camera, truth_px, right)
+        left, right = self._tracker.track(images)
+        self._last_contour = np.array(left, dtype=np.float64)
+        err = float(np.nanmean(np.linalg.norm(left - truth_px, axis=1))) \
+            if np.isfinite(left).any() else np.inf
+        lost = int(np.all(np.isfinite(left), axis=1).sum()) < 4
+        self.last_info = {"tracking_error_px": err, "tracker_lost": lost}
+        if lost:
+            return measure.Measurement()
+        image = measure.Measurement(points_px=left, points_right_px=right)
+        return measure.estimate(self.scene, image, None)
+
+
+class FramesDataset:
+    """The rendered steps of a servo run written as a dataset (format v1, with truth).
+
+    Parameters
+    ----------
+    out_dir : Path
+        The dataset folder to create (inside the servo run's partial folder).
+    source : RenderedSource
+        Its session renders the frames; this object becomes its sink.
+    max_frames : int
+        The most steps the run may take (the step cap + 1): the writer's capacity.
+    run_name : str
+        The servo run's name, for the manifest.
+
+    Notes
+    -----
+    A context manager: PNG encoding runs in a thread beside the loop; leaving without
+    :meth:`finish` deletes the partial dataset.
+    """
+
+    PENDING = 3
+
+    def __init__(self, out_dir, source, max_frames, run_name):
+        self.out_dir, self.source, self.max_frames = out_dir, source, max_frames
+        self.run_name = run_name
+        self._pending, self._first_row, self._written = [], None, set()
+
+    def __enter__(self):
+        from concurrent.futures import ThreadPoolExecutor
+
+        from vsreplay.dataset.writer import DatasetWriter
+
+        session = self.source.open()
+        spec = session.spec
+        self.writer = DatasetWriter(self.out_dir, self.max_frames, len(session.geom.contour_obj),
+                                    stereo=session.stereo is not None,
+                                    png_compression=spec.output.png_compression,
+                                    png_strategy=spec.output.png_strategy)
+        self.writer.__enter__()
+        self.reference = session.plan(0, session.desired, occluders=False)
+        self.writer.write_image("reference.png", session.reference_image())
+        self.writer.write_array("contours/samples_obj.npy", session.geom.contour_obj)
+        self.writer.write_array("contours/reference_uv.npy", self.reference.truth.contour_uv)
+        self._pool = ThreadPoolExecutor(1, "vsreplay-servo-write")
+        self.source.sink = self.add
+        return self
+
+    def add(self, plan, images):
+        """Queue one rendered step for writing (blocks while too many are pending)."""
+        if self._first_row is None:
+            self._first_row = plan.truth.row
+        self._written.add(plan.index)
+        self._pending.append(self._pool.submit(self.writer.write_frame, plan.index, images,
+                                               plan.truth))
+        while len(self._pending) > self.PENDING:
+            self._pending.pop(0).result()
+
+    def finish(self, fps):
+        """Write the truth table and the manifest of the steps rendered (those before the
+        first step that could not be rendered: a target behind the camera).
+
+        Returns
+        -------
+        Path
+            The dataset folder.
+        """
+        from vsreplay.synth.generate import dataset_manifest
+
+        n_frames = next(i for i in range(len(self._written) + 1) if i not in self._written)
+        if n_frames == 0:
+            raise InputError("servo run: not one step could be rendered (the target is "
+                             "behind the camera at the initial pose)")
+        for f in self._pending:
+            f.result()
+        self._pending = []
+        manifest = dataset_manifest(self.source.session, self.reference.truth, self._first_row,
+                                    n_frames, fps)
+        manifest["servo"] = {"run": self.run_name, "note": "frames rendered at the camera "
+                             "poses of a servo run (one per step); the scenario's trajectory "
+                             "in 'spec' was not used: truth.parquet has the poses"}
+        return self.writer.finish(manifest, n_frames=n_frames)
+
+    def __exit__(self, *exc):
+        self._pool.shutdown(wait=True)
+        self.source.sink = None
+        return self.writer.__exit__(*exc)
