@@ -63,6 +63,9 @@ def _parser():
                     "plain name: it becomes the run folder's name)")
     sc.add_argument("--force", action="store_true", help="replace existing run folders "
                     "(only vsreplay run folders, once the new ones are complete)")
+    sc.add_argument("--record", action="store_true", help="add a rerun recording "
+                    "(recording.rrd: frames, true and tracked contours, camera, errors) to "
+                    "each dataset run folder")
     rp = sub.add_parser("report", help="write an HTML report of run folders")
     rp.add_argument("runs", type=Path, nargs="+", help="run folders, or roots holding them")
     rp.add_argument("--out", type=Path, required=True, help="the HTML file to write")
@@ -82,7 +85,9 @@ def _parser():
                     help="servo scenarios (names from 'servo list', or SPEC.toml), or a synth "
                     "scenario with --law; 'list' lists what there is")
     sv.add_argument("--law", help="the control law (overrides the spec's)")
-    sv.add_argument("--source", help="feature source: truth, or noise:MODEL")
+    sv.add_argument("--source", help="feature source: truth, noise:MODEL, rendered[:TRACKER] "
+                    "(each step rendered and tracked; default tracker seed, dots for point "
+                    "targets), or replay:RUN_DIR (the errors of a replay run)")
     sv.add_argument("--robot", help="free, gantry, arm, or a URDF file")
     sv.add_argument("--gain", type=float, help="λ, 1/s")
     sv.add_argument("--dt", type=float, help="control period, s")
@@ -95,6 +100,19 @@ def _parser():
     sv.add_argument("--out", type=Path, default=Path("servo-runs"),
                     help="root of the servo run folders (one per scenario)")
     sv.add_argument("--force", action="store_true", help="replace existing servo run folders")
+    sv.add_argument("--quiet", action="store_true", help="no progress bar (rendered sources)")
+    sv.add_argument("--record", action="store_true", help="add a rerun recording "
+                    "(recording.rrd: camera path and frustum, features, errors, screw, joints, "
+                    "rendered frames) and the camera trajectory in TUM format "
+                    "(trajectory.tum) to each servo run folder")
+
+    ex = sub.add_parser("export", help="rerun recordings and TUM trajectories of run "
+                        "folders and datasets")
+    ex.add_argument("paths", type=Path, nargs="+", help="replay run folders, servo run "
+                    "folders or dataset folders")
+    ex.add_argument("--out", type=Path, required=True, help="folder to write NAME.rrd "
+                    "(runs) and NAME.tum (servo runs, datasets: the camera trajectory) into")
+    ex.add_argument("--force", action="store_true", help="replace existing files")
 
     synth = sub.add_parser("synth", help="generate, validate and inspect datasets")
     ss = synth.add_subparsers(dest="synth_command", required=True)
@@ -229,11 +247,44 @@ def cmd_demo(args):
     print(f"dataset: {out} (validated)")
     _print_summary(dataset_summary(ds))
     print(f"contact sheet: {sheet}")
-    card, run_dirs = _score_all([out], ["seed", "ecc"], runs_root, replace=True)
+    card, run_dirs = _score_all([out], ["seed", "ecc"], runs_root, replace=True, record=True)
     _print_scorecard(card)
+    servo_dir = _demo_servo(spec, path, runs_root / "servo")
     report = runs_root / f"{spec.name}-report.html"
-    write_report(run_dirs, report)
+    write_report(run_dirs + ([servo_dir] if servo_dir else []), report)
     print(f"report: {report}")
+
+
+DEMO_SERVO = {"law": "hybrid", "source": "rendered:seed",
+              "control": {"gain": 1.0, "tolerance": 2e-3, "converge_steps": 10,
+                          "max_steps": 250}}
+
+
+def _demo_servo(spec, path, root):
+    """The demo's rendered servo run: the hybrid law on the scenario's scene, each step
+    rendered and tracked by the seed tracker, from the trajectory's first pose to its
+    desired one; None (said) when the scenario's trajectory has no such ends."""
+    from tqdm import tqdm
+
+    from vsreplay.servo.runs import run_to_folder
+    from vsreplay.servo.spec import parse_servo_spec
+
+    if spec.trajectory.kind not in ("geodesic", "keyframes"):
+        print(f"servo: skipped (scenario '{spec.name}' has a '{spec.trajectory.kind}' "
+              f"trajectory, no initial and desired poses)")
+        return None
+    sspec = parse_servo_spec({"name": f"{spec.name}-hybrid-rendered", "scenario": str(path),
+                              "description": "vsreplay demo: the hybrid law (Li, Chaumette "
+                              "& Tahri) on the demo scene, every step rendered and tracked",
+                              **DEMO_SERVO}, "the demo's servo run")
+    out = root / sspec.name
+    with tqdm(total=sspec.control.max_steps, desc=f"servo {sspec.name}", unit="step",
+              disable=None, file=sys.stderr, leave=False) as bar:
+        result, summary, _ = run_to_folder(sspec, path.parent, out, replace=True,
+                                           progress=bar.update,
+                                           before_commit=_servo_recorder(out, True))
+    _print_servo(sspec, result, summary, out)
+    return out
 
 
 def _same_dataset(out, spec):
@@ -249,7 +300,7 @@ def _same_dataset(out, spec):
         m["generator"].get("packages") == generator_packages()
 
 
-def _score_all(datasets, trackers, out_root, *, external=None, replace=False):
+def _score_all(datasets, trackers, out_root, *, external=None, replace=False, record=False):
     """Score ``trackers`` (and an external results file ``(path, name)`` on the first
     dataset) into ``out_root/<dataset folder>/<tracker>``; every destination is checked
     before any work, so a refusal leaves everything as it was."""
@@ -293,9 +344,39 @@ def _score_all(datasets, trackers, out_root, *, external=None, replace=False):
             with tqdm(total=ds.n_frames, desc=f"score {name} on {label}",
                       unit="frame", file=sys.stderr, leave=False) as bar:
                 score_dataset(ds, name, out, progress=lambda n: bar.update(n - bar.n),
-                              replace=replace)
+                              replace=replace, before_commit=_replay_recorder(ds, out, record))
         run_dirs.append(out)
     return write_scorecard(out_root, run_dirs, inputs=inputs), run_dirs
+
+
+def _replay_recorder(ds, out, record):
+    """None, or the hook that adds ``recording.rrd`` to a replay run folder being written."""
+    if not record:
+        return None
+
+    def hook(folder):
+        from vsreplay.reports.recording import record_replay_run
+
+        record_replay_run(folder, folder / "recording.rrd", ds.path, check=False,
+                          name=Path(out).name)
+    return hook
+
+
+def _servo_recorder(out, record):
+    """None, or the hook that adds ``recording.rrd`` and ``trajectory.tum`` to a servo run
+    folder being written."""
+    if not record:
+        return None
+
+    def hook(folder):
+        from vsreplay.reports.exports import servo_tum
+        from vsreplay.reports.recording import record_servo_run
+
+        frames = folder / "frames" if (folder / "frames" / "manifest.json").is_file() else None
+        record_servo_run(folder, folder / "recording.rrd", frames, check=False,
+                         name=Path(out).name)
+        servo_tum(folder, folder / "trajectory.tum", into_run=True)
+    return hook
 
 
 def _say_if_compiling(trackers):
@@ -401,9 +482,46 @@ def cmd_score(args):
                              f"one folder, choose another --name")
         external = (args.external, name)
     card, _ = _score_all(args.datasets, trackers, args.out, external=external,
-                         replace=args.force)
+                         replace=args.force, record=args.record)
     _print_scorecard(card)
     print(f"runs: {args.out} (scorecard.json)")
+
+
+def cmd_export(args):
+    from vsreplay.dataset import is_dataset
+    from vsreplay.outputs import check_destination
+    from vsreplay.replay.scoring import is_run_folder
+    from vsreplay.reports import exports, recording
+    from vsreplay.servo.runs import is_servo_run
+
+    check_destination(args.out, args.paths, "--out")
+    jobs = []
+    for p in args.paths:
+        kind = ("replay" if is_run_folder(p) else "servo" if is_servo_run(p)
+                else "dataset" if is_dataset(p) else None)
+        if kind is None:
+            raise InputError(f"{p}: not a replay run folder, a servo run folder or a dataset")
+        name = p.resolve().name
+        outs = {"replay": [".rrd"], "servo": [".rrd", ".tum"], "dataset": [".tum"]}[kind]
+        for ext in outs:
+            target = args.out / f"{name}{ext}"
+            if target.exists() and not args.force:
+                raise InputError(f"{target}: already exists; use --force to replace it")
+            jobs.append((kind, p, target))
+    if len({t for *_, t in jobs}) != len(jobs):
+        raise InputError("export: two inputs share a folder name; their files would collide")
+    args.out.mkdir(parents=True, exist_ok=True)
+    for kind, p, target in jobs:
+        if target.suffix == ".rrd" and kind == "replay":
+            recording.record_replay_run(p, target)
+        elif target.suffix == ".rrd":
+            frames = p / "frames" if (p / "frames" / "manifest.json").is_file() else None
+            recording.record_servo_run(p, target, frames)
+        elif kind == "servo":
+            exports.servo_tum(p, target)
+        else:
+            exports.dataset_tum(p, target)
+        print(f"{kind} {p} -> {target}")
 
 
 def cmd_report(args):
@@ -443,7 +561,7 @@ def cmd_servo(args):
     if args.scenarios == ["list"]:
         return _servo_list()
     from vsreplay.outputs import check_destination, single_component
-    from vsreplay.servo.runs import prepare, run_spec, write_servo_run
+    from vsreplay.servo.runs import prepare, run_to_folder
     from vsreplay.servo.spec import load_servo_spec
 
     specs = []
@@ -462,14 +580,23 @@ def cmd_servo(args):
         label = single_component(spec.name, "servo scenario name")
         prepare(spec, base)  # every bad input fails before any run
         specs.append((spec, base, args.out / label))
-    check_destination(args.out, [], "--out")
+    from vsreplay.servo.runs import replay_run_dir
+
+    check_destination(args.out, [replay_run_dir(sp.source) for sp, *_ in specs
+                                 if sp.source.startswith("replay:")], "--out")
     names = [out.name for *_, out in specs]
     if len(set(names)) != len(names):
         raise InputError(f"servo: two scenarios share the name {names}; their runs would share "
                          f"a folder")
+    from tqdm import tqdm
+
     for spec, base, out in specs:
-        result, summary, info = run_spec(spec, base)
-        write_servo_run(out, spec, result, summary, info, replace=args.force)
+        quiet = args.quiet or not spec.source.startswith("rendered")
+        with tqdm(total=spec.control.max_steps, desc=f"servo {spec.name}", unit="step",
+                  disable=True if quiet else None, file=sys.stderr, leave=False) as bar:
+            result, summary, _ = run_to_folder(spec, base, out, replace=args.force,
+                                               progress=bar.update,
+                                               before_commit=_servo_recorder(out, args.record))
         _print_servo(spec, result, summary, out)
 
 
@@ -530,7 +657,7 @@ def _servo_list():
 
 
 _COMMANDS = {"demo": cmd_demo, "score": cmd_score, "report": cmd_report, "gate": cmd_gate,
-             "servo": cmd_servo,
+             "servo": cmd_servo, "export": cmd_export,
              "list": cmd_list, "generate": cmd_generate,
              "validate": cmd_validate, "info": cmd_info}
 

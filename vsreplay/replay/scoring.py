@@ -234,13 +234,14 @@ def stage_timing(df):
 
 
 def score_dataset(ds, tracker_name, out_dir, protocol=None, progress=None, factory=None,
-                  config=None, *, replace=False, inputs=()):
+                  config=None, *, replace=False, inputs=(), before_commit=None):
     """Run and score one tracker on one dataset; writes the run folder atomically.
 
     ``factory`` and ``config`` stand in for a named tracker (imported results).
     ``replace`` allows an existing run folder at ``out_dir`` to be replaced (only a
     vsreplay run folder, once the new one is complete); ``inputs`` are files read besides
-    the dataset (never written into).
+    the dataset (never written into); ``before_commit(folder)`` is called with the
+    complete partial folder before it is moved into place (e.g. to add a recording).
 
     Returns
     -------
@@ -257,7 +258,7 @@ def score_dataset(ds, tracker_name, out_dir, protocol=None, progress=None, facto
         run = _dataset_run(ds, df, tracker_name, config, factory, protocol)
         contours.flush()
         del contours
-        _finish_run(out, run, df)
+        _finish_run(out, run, df, before_commit)
     return run
 
 
@@ -322,9 +323,11 @@ def _run_folder(out_dir, replace, inputs):
                      what="run folder", exists_hint=_RUN_EXISTS)
 
 
-def _finish_run(out, run, df):
+def _finish_run(out, run, df, before_commit=None):
     df.to_parquet(out.tmp / "frames.parquet", index=False)
     (out.tmp / "run.json").write_text(json_text(run))
+    if before_commit is not None:
+        before_commit(out.tmp)
     out.commit()
 
 

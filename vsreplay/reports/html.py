@@ -697,8 +697,9 @@ def _config_rows(cfg):
 # --------------------------------------------------------------------------- page
 
 
-def build_report(run_dirs, title=None):
-    """The report's HTML text (see :func:`write_report`)."""
+def build_report(run_dirs, title=None, report_dir=None):
+    """The report's HTML text (see :func:`write_report`); links are relative to
+    ``report_dir`` (default: the working folder)."""
     if isinstance(run_dirs, str | os.PathLike):
         run_dirs = [run_dirs]
     run_dirs = list(run_dirs)
@@ -709,7 +710,7 @@ def build_report(run_dirs, title=None):
 
     servo_dirs = [p for p in run_dirs if is_servo_run(p)]
     run_dirs = [p for p in run_dirs if not is_servo_run(p)]
-    servo = _servo_section(servo_dirs) if servo_dirs else None
+    servo = _servo_section(servo_dirs, report_dir) if servo_dirs else None
     if not run_dirs:
         return _environment().get_template("servo.html.j2").render(
             title=title or f"vsreplay servo report: {len(servo['runs'])} run" + (
@@ -752,11 +753,12 @@ def _now():
     return _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
 
 
-def _servo_section(paths):
+def _servo_section(paths, report_dir=None):
     from vsreplay.reports.servo import servo_context
     from vsreplay.servo.runs import read_servo_run
 
-    return servo_context([read_servo_run(p) for p in paths])
+    return servo_context([read_servo_run(p) for p in paths], [Path(p) for p in paths],
+                         report_dir)
 
 
 def _environment():
@@ -793,5 +795,5 @@ def write_report(run_dirs, out_html, title=None):
         ``out_html``.
     """
     runs = [run_dirs] if isinstance(run_dirs, str | Path) else list(run_dirs)
-    return write_file_atomic(Path(out_html), build_report(runs, title), inputs=runs,
-                             what="report")
+    return write_file_atomic(Path(out_html), build_report(runs, title, Path(out_html).parent),
+                             inputs=runs, what="report")

@@ -1,7 +1,16 @@
 """The servo part of the HTML report: a table of runs and, per run, the feature errors and
 the screw against time (mm/s, deg/s), the image-plane trajectories inside the image border,
-the 3-D camera path against the straight line, and the joints against their limits."""
+the 3-D camera path against the straight line, and the joints against their limits; for a
+measuring source (noise, rendered + tracker) the tracking error, occlusion and in-view
+fractions against time, the measured-minus-true features, and (rendered) a strip of frames
+with the true and the tracked contour. Runs of one scenario are compared as the seed paper
+plots them: feature error norms and speeds against time per law, image trajectories and
+camera paths."""
 
+import base64
+from pathlib import Path
+
+import cv2
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -17,7 +26,11 @@ COLUMNS = (  # metric, header
     ("min_border_margin_px", "border margin"), ("steps_out_of_view", "steps out of view"),
     ("min_joint_margin", "joint margin"), ("peak_linear_speed_mm_s", "peak speed"),
     ("peak_angular_speed_deg_s", "peak rotation speed"),
+    ("tracking_error_median_px", "tracking error (median)"),
+    ("steps_lost", "steps lost"), ("steps_partly_occluded", "steps partly occluded"),
+    ("steps_partly_out_of_view", "steps partly out of view"),
 )
+STRIP_FRAMES = 5
 _PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
             "#7f7f7f", "#bcbd22", "#17becf")
 
@@ -49,11 +62,13 @@ def _time_figure(run, df, prefix):
             title="feature errors e = s - s*")
     if len(_cols(df, "e")) <= 10:
         ax1.legend(fontsize=7, ncols=2)
-    lin = df[["vx_m_s", "vy_m_s", "vz_m_s"]].to_numpy() * 1e3
-    ang = np.rad2deg(df[["wx_rad_s", "wy_rad_s", "wz_rad_s"]].to_numpy())
+    # the last row is the final state: no screw was applied from it
+    tv = t[:-1] if len(t) > 1 else t
+    lin = df[["vx_m_s", "vy_m_s", "vz_m_s"]].to_numpy()[:len(tv)] * 1e3
+    ang = np.rad2deg(df[["wx_rad_s", "wy_rad_s", "wz_rad_s"]].to_numpy()[:len(tv)])
     for i, n in enumerate("xyz"):
-        ax2.plot(t, lin[:, i], lw=1.1, label=f"v{n}")
-        ax3.plot(t, ang[:, i], lw=1.1, label=f"ω{n}")
+        ax2.plot(tv, lin[:, i], lw=1.1, label=f"v{n}")
+        ax3.plot(tv, ang[:, i], lw=1.1, label=f"ω{n}")
     ax2.set(xlabel="time (s)", ylabel="linear speed (mm/s)", title="camera screw, translation")
     ax3.set(xlabel="time (s)", ylabel="angular speed (deg/s)", title="camera screw, rotation")
     for ax in (ax1, ax2, ax3):
@@ -122,6 +137,116 @@ def _joints_figure(run, df, prefix):
     return _svg(fig, prefix)
 
 
+def _measured_figure(run, df, prefix):
+    """Tracking error, occlusion and in-view fractions, and s - s_true against time; None
+    for a run without a measuring source."""
+    if "src_tracking_error_px" not in df.columns and not _cols(df, "s_true"):
+        return None
+    t = df["t_s"].to_numpy()
+    fig = Figure(figsize=(11.5, 3.3), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2)
+    if "src_tracking_error_px" in df.columns:
+        err = df["src_tracking_error_px"].to_numpy()
+        ax1.plot(t, np.where(np.isfinite(err), err, np.nan), lw=1.1, color="#d62728",
+                 label="tracking error")
+        ax1.set(xlabel="time (s)", ylabel="px", title="tracking error along the servo path")
+        axf = ax1.twinx()
+        for col, label, color in (("src_occluded_fraction", "occluded", "0.5"),
+                                  ("src_inview_fraction", "in view", "#2ca02c")):
+            if col in df.columns:
+                axf.plot(t, df[col], lw=0.9, ls="--", color=color, label=f"{label} fraction")
+        axf.set(ylim=(-0.02, 1.05), ylabel="fraction of the outline")
+        lost = df.get("src_tracker_lost")
+        if lost is not None and np.nansum(lost) > 0:
+            ax1.plot(t[lost.to_numpy() > 0], np.zeros(int(np.nansum(lost))), "|", ms=10,
+                     color="k", label="lost")
+        h1, l1 = ax1.get_legend_handles_labels()
+        h2, l2 = axf.get_legend_handles_labels()
+        ax1.legend(h1 + h2, l1 + l2, fontsize=7)
+    for i, (c, ct) in enumerate(zip(_cols(df, "s"), _cols(df, "s_true"), strict=False)):
+        ax2.plot(t, df[c] - df[ct], lw=1.0, label=f"s{i}")
+    ax2.set(xlabel="time (s)", ylabel=f"({_mpl(run['law'].get('units', ''))})",
+            title="measured minus true features")
+    if _cols(df, "s_true"):
+        ax2.legend(fontsize=7, ncols=2)
+    for ax in (ax1, ax2):
+        _style(ax)
+    return _svg(fig, prefix)
+
+
+def _frame_strip(folder, df):
+    """Thumbnails (JPEG data URIs) of a few rendered steps with the true outline (green)
+    and the tracked one (red); [] when the run has no rendered frames."""
+    from vsreplay.dataset import open_dataset
+    from vsreplay.errors import VsreplayError
+
+    if folder is None or not (Path(folder) / "frames" / "manifest.json").is_file():
+        return []
+    try:
+        ds = open_dataset(Path(folder) / "frames")
+        uv, _ = ds.contours()
+        tracked_path = Path(folder) / "tracked_contours.npy"
+        tracked = np.load(tracked_path, allow_pickle=False) if tracked_path.is_file() else None
+        T = ds.n_frames
+        ks = sorted({int(k) for k in np.linspace(0, T - 1, min(STRIP_FRAMES, T)).round()})
+        out = []
+        for k in ks:
+            frame = next(ds.frames(k, k + 1))
+            img = frame.image if frame.image.ndim == 3 else cv2.cvtColor(frame.image,
+                                                                         cv2.COLOR_GRAY2RGB)
+            img = np.ascontiguousarray(img)
+            _poly(img, np.asarray(uv[k]), (40, 200, 60))
+            if tracked is not None and k < len(tracked):
+                _poly(img, tracked[k], (230, 40, 40))
+            small = cv2.resize(img, (img.shape[1] * 220 // img.shape[0], 220),
+                               interpolation=cv2.INTER_AREA)
+            ok, buf = cv2.imencode(".jpg", cv2.cvtColor(small, cv2.COLOR_RGB2BGR),
+                                   [cv2.IMWRITE_JPEG_QUALITY, 88])
+            if ok:
+                occ = float(df["src_occluded_fraction"].iloc[k]) \
+                    if "src_occluded_fraction" in df.columns and k < len(df) else np.nan
+                out.append({"step": k, "time_s": frame.time_s,
+                            "occluded": None if not np.isfinite(occ) else 100.0 * occ,
+                            "src": "data:image/jpeg;base64,"
+                                   + base64.b64encode(buf.tobytes()).decode()})
+        return out
+    except (VsreplayError, OSError, StopIteration, IndexError, ValueError):
+        return []
+
+
+def _poly(img, uv, color):
+    ok = np.all(np.isfinite(uv), axis=1)
+    if ok.sum() < 2:
+        return
+    pts = np.round(uv[ok] * 4).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(img, [pts], True, color, 2, cv2.LINE_AA, shift=2)
+
+
+def _law_comparison_figure(loaded, prefix):
+    """The seed paper's plots of a scenario: ‖e‖ / ‖e(0)‖ (log) and the camera's linear and
+    angular speeds against time, one colour per run."""
+    fig = Figure(figsize=(11.5, 3.3), layout="constrained")
+    ax1, ax2, ax3 = fig.subplots(1, 3)
+    for i, (run, df) in enumerate(loaded):
+        color, label = _PALETTE[i % len(_PALETTE)], _mpl(run["name"])
+        t, en = df["t_s"].to_numpy(), df["error_norm"].to_numpy()
+        e0 = en[0] if np.isfinite(en[0]) and en[0] > 0 else 1.0
+        ax1.semilogy(t, en / e0, lw=1.2, color=color, label=label)
+        n = max(len(t) - 1, 1)  # the last row is the final state: no screw applied from it
+        v = df[["vx_m_s", "vy_m_s", "vz_m_s"]].to_numpy()[:n]
+        w = df[["wx_rad_s", "wy_rad_s", "wz_rad_s"]].to_numpy()[:n]
+        ax2.plot(t[:n], 1e3 * np.linalg.norm(v, axis=1), lw=1.1, color=color, label=label)
+        ax3.plot(t[:n], np.rad2deg(np.linalg.norm(w, axis=1)), lw=1.1, color=color,
+                 label=label)
+    ax1.set(xlabel="time (s)", ylabel="‖e‖ / ‖e(0)‖", title="feature error norm")
+    ax2.set(xlabel="time (s)", ylabel="mm/s", title="camera linear speed")
+    ax3.set(xlabel="time (s)", ylabel="deg/s", title="camera angular speed")
+    for ax in (ax1, ax2, ax3):
+        _style(ax)
+    ax1.legend(fontsize=7)
+    return _svg(fig, prefix)
+
+
 def _comparison_figure(loaded, prefix):
     if len(loaded) < 2:
         return None
@@ -146,10 +271,20 @@ def _comparison_figure(loaded, prefix):
     return _svg(fig, prefix)
 
 
-def servo_context(loaded):
-    """Template variables of the servo section for ``[(run dict, steps DataFrame), ...]``."""
+def servo_context(loaded, folders=None, report_dir=None):
+    """Template variables of the servo section for ``[(run dict, steps DataFrame), ...]``.
+
+    Parameters
+    ----------
+    loaded : list of (dict, DataFrame)
+    folders : list of Path, optional
+        The run folders (for rendered frames and recordings).
+    report_dir : Path, optional
+        Folder of the report file: links to the runs' recordings are relative to it.
+    """
+    folders = list(folders) if folders is not None else [None] * len(loaded)
     rows = []
-    for i, (run, df) in enumerate(loaded):
+    for i, ((run, df), folder) in enumerate(zip(loaded, folders, strict=True)):
         s = {k: v.get("value") for k, v in run.get("summary", {}).items()}
         rows.append({
             "id": f"servo{i}", "name": run.get("name", "?"), "color": _PALETTE[i % 10],
@@ -161,13 +296,28 @@ def servo_context(loaded):
             "time_svg": _time_figure(run, df, f"s{i}t"),
             "space_svg": _space_figure(run, df, f"s{i}s"),
             "joints_svg": _joints_figure(run, df, f"s{i}j"),
+            "measured_svg": _measured_figure(run, df, f"s{i}m"),
+            "strip": _frame_strip(folder, df),
+            "recording": _recording_link(folder, report_dir),
         })
     columns = [{"metric": m, "header": h, "unit": servo_metrics.UNITS.get(m, "")}
                for m, h in COLUMNS]
     groups = {}
     for run, df in loaded:
         groups.setdefault(run.get("spec", {}).get("scenario", "?"), []).append((run, df))
-    comparisons = [{"scenario": name, "svg": _comparison_figure(items, f"scmp{i}")}
+    comparisons = [{"scenario": name, "svg": _comparison_figure(items, f"scmp{i}"),
+                    "laws_svg": _law_comparison_figure(items, f"slaw{i}")}
                    for i, (name, items) in enumerate(groups.items()) if len(items) > 1]
     return {"runs": rows, "columns": columns, "comparisons": comparisons,
             "versions": sorted({str(r.get("servo_metric_version")) for r, _ in loaded})}
+
+
+def _recording_link(folder, report_dir):
+    """Relative link from the report to the run's ``recording.rrd``, or None."""
+    import os
+
+    if folder is None or not (Path(folder) / "recording.rrd").is_file():
+        return None
+    target = (Path(folder) / "recording.rrd").resolve()
+    base = Path(report_dir).resolve() if report_dir is not None else Path.cwd()
+    return Path(os.path.relpath(target, base)).as_posix()
