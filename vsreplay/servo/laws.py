@@ -22,8 +22,10 @@ from vsreplay.features import (
     thetau_interaction_matrix,
 )
 from vsreplay.features.moment_invariants import (
+    invariant_pair,
     moment_invariant_features,
     moment_invariant_interaction_matrix,
+    orientation,
     plane_coefficients,
     polygon_centred_moments,
 )
@@ -243,14 +245,38 @@ def _moment_xy(meas, ctx):
     return ctx.scene.camera.pixel_to_normalized(c) if len(c) >= 3 else None
 
 
+def _moment_constants(ctx):
+    """:func:`_planar_constants` and the pair of features for ω_x, ω_y, chosen once at the
+    desired view (``"c"``: c1, c2; ``"s"``: S_x, S_y for a symmetric view), with the
+    desired orientation α* (rad, in (-π/2, π/2]) about which an ``"s"`` α is kept."""
+    c = _planar_constants(ctx)
+    xy = _moment_xy(ctx.desired, ctx)
+    if xy is None:
+        raise InputError("law 'moments': the desired view has no contour")
+    mu = polygon_centred_moments(xy, 3)
+    c["invariant_pair"] = invariant_pair(mu)
+    c["alpha_desired"] = orientation(mu)
+    return c
+
+
 def _invariant_features(meas, ctx):
     xy = _moment_xy(meas, ctx)
     if xy is None:
         return None
     c = ctx.constants
-    s = moment_invariant_features(xy, c["area_desired"], c["depth_desired"])
-    s[5] = _oriented(s[5], polygon_centred_moments(xy, 3))
+    pair = c["invariant_pair"]
+    s = moment_invariant_features(xy, c["area_desired"], c["depth_desired"], pair)
+    if pair == "c":
+        s[5] = _oriented(s[5], polygon_centred_moments(xy, 3))
+    else:
+        s[5] = _modulo_pi(s[5], c["alpha_desired"])
     return s
+
+
+def _modulo_pi(alpha, alpha_desired):
+    """α (rad) as the one of α + kπ nearest α*, in [α* - π/2, α* + π/2): for a symmetric
+    region α and α + π are the same view, so ``s - s*`` is the difference modulo π."""
+    return alpha_desired + (alpha - alpha_desired + 0.5 * np.pi) % np.pi - 0.5 * np.pi
 
 
 def _oriented(alpha, mu):
@@ -276,7 +302,8 @@ def _plane(meas, ctx):
 
 
 def _invariant_error(s, s_star):
-    """``s - s*`` with the orientation's difference wrapped to (-π, π]."""
+    """``s - s*`` with the orientation's difference wrapped to (-π, π] (pair ``"s"``: α is
+    already within π/2 of α*, :func:`_modulo_pi`, so the difference is modulo π)."""
     e = s - s_star
     e[5] = -((-e[5] + np.pi) % (2 * np.pi) - np.pi)
     return e
@@ -285,7 +312,8 @@ def _invariant_error(s, s_star):
 def _invariant_interaction(meas, s, ctx):
     c = ctx.constants
     return moment_invariant_interaction_matrix(_moment_xy(meas, ctx), _plane(meas, ctx),
-                                               c["area_desired"], c["depth_desired"])
+                                               c["area_desired"], c["depth_desired"],
+                                               c["invariant_pair"])
 
 
 # --------------------------------------------------------------------------- registry
@@ -333,10 +361,11 @@ register(Law("pbvs-cto", "classic PBVS: the object's position in the camera fram
              "Cervera et al. Eq. 29; Chaumette & Hutchinson 2006", "points", "current",
              *_PBVS_CTO, "m, rad"))
 register(Law("moments", "image moments: x_n, y_n, a_n, the invariants c1 = I1/I2 and "
-             "c2 = I3/I4 for ω_x, ω_y, and the orientation α for ω_z",
-             "Tahri & Chaumette 2003; Chaumette 2004 (moment interaction matrix)", "planar",
-             "desired", _invariant_features, _invariant_interaction, "m, m, m, 1, 1, rad",
-             prepare=_planar_constants, error=_invariant_error))
+             "c2 = I3/I4 (a symmetric desired view: S_x, S_y) for ω_x, ω_y, and the "
+             "orientation α (modulo π with S_x, S_y) for ω_z",
+             "Tahri & Chaumette 2003; 2005 (S_x, S_y); Chaumette 2004 (moment interaction "
+             "matrix)", "planar", "desired", _invariant_features, _invariant_interaction,
+             "m, m, m, 1, 1, rad", prepare=_moment_constants, error=_invariant_error))
 
 
 def get_law(name):
