@@ -1,19 +1,19 @@
 """Rendered servo steps per second against the renderer's own frames per second, same run.
 
     .venv/bin/python bench/bench_rendered_servo.py [--scenario book-hybrid-rendered]
-        [--steps 80] [--rounds 3]
+        [--steps 80] [--rounds 3] [--no-frames]
 
 - renderer: :meth:`RenderSession.render` alone at the camera poses of the servo run (warm
-  renderer, same scene, no tracking, no noise, no writing): the most a rendered servo loop
-  can reach;
+  renderer, same scene; no noise, tracking, control or writing): the most a rendered
+  servo loop can reach;
 - rendered servo: :func:`vsreplay.servo.runs.run_to_folder` with the scenario's
   ``rendered`` source (render, sensor noise, tracker, control law, per-step records, the
-  frames written as a dataset in a thread). Its steady rate is measured as the difference
-  of two runs, of ``steps`` and ``steps / 4`` steps, which cancels what a run pays once
-  (building the scene and its textures, opening EGL, the tracker's start).
+  frames written as a dataset by a second thread; ``--no-frames``: not written).
 
-Rounds alternate the two (the load of this shared machine drifts); each prints both rates
-and their ratio (the issue's goal: >= 0.8).
+Both are medians of per-frame (per-step) wall times, so a spike of this shared machine's
+load moves them little; the servo's step time is the interval between two renders (the
+source's ``step_ms``), the first step (the tracker's start) left out. Rounds alternate the
+two; each prints both rates and their ratio (the issue's goal: >= 0.8).
 """
 
 import argparse
@@ -29,26 +29,33 @@ from vsreplay.servo.spec import load_servo_spec
 from vsreplay.synth.session import RenderSession
 
 
-def servo_run(name, steps, root):
-    """Wall time (s) of a rendered servo run of exactly ``steps`` steps, and its result."""
+def servo_step_ms(name, steps, root, frames=True):
+    """Median wall time of a rendered servo step (ms), the run's median render and track
+    times (ms) and its camera poses."""
     spec, base = load_servo_spec(name, [f"control.max_steps={steps}", "control.tolerance=1e-12"])
-    t0 = time.perf_counter()
-    result, _, _ = runs.run_to_folder(spec, base, Path(root) / f"run-{steps}", replace=True)
-    return time.perf_counter() - t0, result
+    if frames:
+        result, _, _ = runs.run_to_folder(spec, base, Path(root) / "run", replace=True)
+    else:
+        result, _, _ = runs.run_spec(spec, base)
+    info = result.source_info
+    return (float(np.nanmedian(info["step_ms"][2:])), float(np.median(info["render_ms"][1:])),
+            float(np.median(info["track_ms"][1:])), result.cam2world)
 
 
-def renderer_fps(name, poses):
-    """Frames/s of the session's render call alone at ``poses`` (N, 4, 4)."""
+def render_ms(name, poses):
+    """Median wall time (ms) of the session's render call alone at ``poses`` (N, 4, 4)."""
     spec, base = load_servo_spec(name)
     synth, _ = servo_spec.synth_scenario(spec, base)
     with RenderSession(synth) as session:
         plans = [session.plan(k, P) for k, P in enumerate(poses)]
         for p in plans[:3]:
             session.render(p)
-        t0 = time.perf_counter()
+        times = []
         for p in plans:
+            t0 = time.perf_counter()
             session.render(p)
-        return len(plans) / (time.perf_counter() - t0)
+            times.append(time.perf_counter() - t0)
+        return 1e3 * float(np.median(times))
 
 
 def main():
@@ -56,21 +63,19 @@ def main():
     ap.add_argument("--scenario", default="book-hybrid-rendered")
     ap.add_argument("--steps", type=int, default=80)
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--no-frames", action="store_true", help="do not write the frames")
     args = ap.parse_args()
-    short = max(args.steps // 4, 2)
     with tempfile.TemporaryDirectory() as root:
         ratios = []
         for r in range(args.rounds):
-            t_long, result = servo_run(args.scenario, args.steps, root)
-            t_short, _ = servo_run(args.scenario, short, root)
-            servo = (args.steps - short) / (t_long - t_short)
-            fps = renderer_fps(args.scenario, result.cam2world[:args.steps])
-            ratios.append(servo / fps)
-            render_ms = np.median(result.source_info["render_ms"][1:])
-            track_ms = np.median(result.source_info["track_ms"][1:])
-            print(f"round {r + 1}: renderer {fps:6.1f} frames/s | rendered servo {servo:6.1f} "
-                  f"steps/s | ratio {servo / fps:.2f} (per step: render+noise "
-                  f"{render_ms:.1f} ms, track {track_ms:.1f} ms)")
+            step, rend_noise, track, poses = servo_step_ms(args.scenario, args.steps, root,
+                                                           not args.no_frames)
+            alone = render_ms(args.scenario, poses)
+            ratios.append(alone / step)
+            print(f"round {r + 1}: renderer {1e3 / alone:5.1f} frames/s | rendered servo "
+                  f"{1e3 / step:5.1f} steps/s | ratio {alone / step:.2f} (per step "
+                  f"{step:.1f} ms: render + noise {rend_noise:.1f}, track {track:.1f}, the "
+                  f"rest {step - rend_noise - track:.1f}; render alone {alone:.1f})")
         print(f"median ratio {np.median(ratios):.2f} (goal >= 0.8)")
 
 

@@ -1,6 +1,7 @@
 """The servo loop closed through the renderer and a tracker (``rendered[:TRACKER]``)."""
 
 import json
+import os
 
 import numpy as np
 import pandas as pd
@@ -140,3 +141,21 @@ def test_a_tracker_that_fails_mid_servo_ends_the_run_with_its_reason(tmp_path, m
     if on_lost == "hold":  # still: zero screw while lost
         assert np.all(result.screw[1:] == 0) and set(result.events[1:-1]) == {"lost_hold"}
     assert json.loads((tmp_path / "run" / "run.json").read_text())["frames"] == "frames"
+
+
+def test_the_report_shows_the_rendered_views_and_the_tracking_error(book_runs, tmp_path):
+    from vsreplay.reports.html import write_report
+
+    rendered, truth = book_runs["rendered:seed"][0], book_runs["truth"][0]
+    (rendered / "recording.rrd").write_bytes(b"")  # a recording beside the run: linked
+    try:
+        html = write_report([rendered, truth], tmp_path / "r" / "report.html").read_text()
+    finally:
+        (rendered / "recording.rrd").unlink()
+    # 5 rendered views of the rendered run; none for the truth run
+    assert html.count("data:image/jpeg;base64,") == 5
+    assert html.count("Rendered views along the path") == 1
+    assert html.count("tracking error along the servo path") == 1
+    assert "Runs on book-clean: feature error and speeds against time" in html
+    rel = os.path.relpath(rendered / "recording.rrd", tmp_path / "r")
+    assert f'<a href="{rel}">' in html

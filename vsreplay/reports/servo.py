@@ -140,7 +140,8 @@ def _joints_figure(run, df, prefix):
 def _measured_figure(run, df, prefix):
     """Tracking error, occlusion and in-view fractions, and s - s_true against time; None
     for a run without a measuring source."""
-    if "src_tracking_error_px" not in df.columns and not _cols(df, "s_true"):
+    if run.get("source") == "truth" or ("src_tracking_error_px" not in df.columns
+                                         and not _cols(df, "s_true")):
         return None
     t = df["t_s"].to_numpy()
     fig = Figure(figsize=(11.5, 3.3), layout="constrained")

@@ -75,12 +75,21 @@ def truth(scene, cam2world):
 # --------------------------------------------------------------------------- estimation
 
 
-def estimate_pose(scene, points_px):
+def _reprojection_rms(obj, img, K, rvec, tvec):
+    proj, _ = cv2.projectPoints(obj, rvec, tvec, K, None)
+    return float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img) ** 2, axis=1))))
+
+
+def estimate_pose(scene, points_px, guess=None):
     """The object's pose from measured point features by PnP; None if it cannot be had.
 
     IPPE for coplanar points (4 or more), SQPnP otherwise (4 or more; OpenCV needs 3 for
     SQPnP but its solution is then one of several), followed by Levenberg-Marquardt
-    refinement. NaN rows are left out.
+    refinement. NaN rows are left out. With ``guess`` (the previous frame's pose, as a
+    tracking system has), Levenberg-Marquardt from it is tried too and the solution of
+    the smaller reprojection error kept: with 4 points and image noise, SQPnP's global
+    solution can jump to another local minimum from one frame to the next (seen on the
+    rendered tetrahedron: a 60 deg flip at 0.1 px of noise).
 
     Returns
     -------
@@ -91,11 +100,19 @@ def estimate_pose(scene, points_px):
         return None
     obj = np.ascontiguousarray(scene.points_obj[ok])
     img = np.ascontiguousarray(points_px[ok])
+    K = scene.camera.K
     flag = cv2.SOLVEPNP_IPPE if scene.points_coplanar else cv2.SOLVEPNP_SQPNP
-    found, rvec, tvec = cv2.solvePnP(obj, img, scene.camera.K, None, flags=flag)
-    if not found:
+    found, rvec, tvec = cv2.solvePnP(obj, img, K, None, flags=flag)
+    candidates = []
+    if found:
+        candidates.append(cv2.solvePnPRefineLM(obj, img, K, None, rvec, tvec))
+    if guess is not None:
+        r0 = cv2.Rodrigues(np.ascontiguousarray(guess[:3, :3]))[0]
+        t0 = np.ascontiguousarray(guess[:3, 3]).reshape(3, 1).copy()
+        candidates.append(cv2.solvePnPRefineLM(obj, img, K, None, r0, t0))
+    if not candidates:
         return None
-    rvec, tvec = cv2.solvePnPRefineLM(obj, img, scene.camera.K, None, rvec, tvec)
+    rvec, tvec = min(candidates, key=lambda c: _reprojection_rms(obj, img, K, *c))
     T = np.eye(4)
     T[:3, :3] = cv2.Rodrigues(rvec)[0]
     T[:3, 3] = tvec.ravel()
@@ -134,14 +151,15 @@ def estimate_homography(scene, contour_px, desired_contour_px):
     return G / G[2, 2]
 
 
-def estimate(scene, image, desired):
+def estimate(scene, image, desired, pose_guess=None):
     """Replace the geometry of ``image`` (a Measurement whose image parts were perturbed)
-    by what is estimated from its image parts; ``desired`` is the exact desired view."""
+    by what is estimated from its image parts; ``desired`` is the exact desired view;
+    ``pose_guess`` a previous pose for PnP (see :func:`estimate_pose`)."""
     obj2cam = points_cam = G = None
     if image.points_px is not None:
         if image.points_right_px is not None:
             points_cam = triangulate(scene, image.points_px, image.points_right_px)
-        obj2cam = estimate_pose(scene, image.points_px)
+        obj2cam = estimate_pose(scene, image.points_px, pose_guess)
         if points_cam is None and obj2cam is not None:
             points_cam = scene.points_obj @ obj2cam[:3, :3].T + obj2cam[:3, 3]
     if image.contour_px is not None:

@@ -37,7 +37,7 @@ from vsreplay.servo.scene import contour_step
 
 #: Columns of the per-step source record (``src_*`` in steps.parquet) and their units.
 INFO_UNITS = {"tracking_error_px": "px", "tracker_lost": "bool", "occluded_fraction": "1",
-              "inview_fraction": "1", "render_ms": "ms", "track_ms": "ms"}
+              "inview_fraction": "1", "render_ms": "ms", "track_ms": "ms", "step_ms": "ms"}
 
 
 def parse_rendered(source):
@@ -105,6 +105,8 @@ class RenderedSource:
         self._tracker = None
         self._G0 = None
         self._contours = []  # per step: the tracked contour at full resolution, or None
+        self._t_prev = None
+        self._noise = None  # (step, future of its noise fields): drawn while a step renders
 
     # ------------------------------------------------------------------ lifecycle
     def open(self):
@@ -117,9 +119,26 @@ class RenderedSource:
         return self.session
 
     def close(self):
+        if self._noise is not None:
+            self._noise[1].cancel()
+            self._pool.shutdown(wait=True)
+            self._noise = None
         if self.session is not None:
             self.session.close()
             self.session = None
+
+    def _fields(self, k):
+        """The noise of step ``k`` (drawn beforehand when it was asked for), and start
+        drawing that of step ``k + 1`` in a thread: the draw hides behind the render."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        if self._noise is None:
+            self._pool = ThreadPoolExecutor(1, "vsreplay-servo-noise")
+            self._noise = (k, self._pool.submit(self.session.noise_fields, k))
+        kk, fut = self._noise
+        fields = fut.result() if kk == k else self.session.noise_fields(k)
+        self._noise = (k + 1, self._pool.submit(self.session.noise_fields, k + 1))
+        return fields
 
     def __enter__(self):
         self.open()
@@ -139,18 +158,22 @@ class RenderedSource:
         """The Measurement of the rendered view at ``step.cam2world`` (see the module
         docstring); ``true`` (the exact one) is not used but for the record."""
         session = self.open()
+        now = time.perf_counter()  # the wall time of the whole previous step
+        step_ms = np.nan if self._t_prev is None else (now - self._t_prev) * 1e3
+        self._t_prev = now
         fps = 1.0 / self.dt_s
         try:
             plan = session.plan(step.k, step.cam2world, time_s=step.k / fps)
         except SpecError:  # the target is behind the camera: nothing to see
             self.last_info = {"tracking_error_px": np.inf, "tracker_lost": True,
                               "occluded_fraction": np.nan, "inview_fraction": 0.0,
-                              "render_ms": 0.0, "track_ms": 0.0}
+                              "render_ms": 0.0, "track_ms": 0.0, "step_ms": step_ms}
             self._contours.append(None)
             return measure.Measurement()
         t0 = time.perf_counter()
+        fields = self._fields(step.k)
         images = session.finish(step.k, session.render(plan, self._exposure(step.cam2world,
-                                                                            step.screw)))
+                                                                            step.screw)), fields)
         t1 = time.perf_counter()
         if self.sink is not None:
             self.sink(plan, images)
@@ -159,7 +182,8 @@ class RenderedSource:
         self._contours.append(self._last_contour)
         self.last_info.update({"occluded_fraction": plan.truth.row["occluded_fraction"],
                                "inview_fraction": plan.truth.row["inview_fraction"],
-                               "render_ms": (t1 - t0) * 1e3, "track_ms": (t2 - t1) * 1e3})
+                               "render_ms": (t1 - t0) * 1e3, "track_ms": (t2 - t1) * 1e3,
+                               "step_ms": step_ms})
         return meas
 
     def arrays(self):
@@ -223,6 +247,7 @@ class RenderedSource:
                 right = np.array([[row[f"point{i}_u_r"], row[f"point{i}_v_r"]]
                                   for i in range(n)])
             self._tracker = dot_tracking.DotTracker(self.scene.camera, truth_px, right)
+            self._pose = None
         left, right = self._tracker.track(images)
         self._last_contour = np.array(left, dtype=np.float64)
         err = float(np.nanmean(np.linalg.norm(left - truth_px, axis=1))) \
@@ -232,7 +257,9 @@ class RenderedSource:
         if lost:
             return measure.Measurement()
         image = measure.Measurement(points_px=left, points_right_px=right)
-        return measure.estimate(self.scene, image, None)
+        meas = measure.estimate(self.scene, image, None, self._pose)
+        self._pose = meas.obj2cam if meas.obj2cam is not None else self._pose
+        return meas
 
 
 class FramesDataset:

@@ -143,25 +143,32 @@ def _noise_levels(std):
     return np.rint(std * z).astype(np.int16)
 
 
-def add_noise(image, std, rng):
-    """Add Gaussian sensor noise of ``std`` gray levels to a uint8 image, rounding and clipping.
+def noise_field(shape, std, rng):
+    """Gaussian sensor noise of ``std`` gray levels, rounded: int16 of ``shape``.
 
     Because the image is integer, ``rint(image + n) = image + rint(n)``: the noise
     is drawn as 16-bit uniform integers mapped through :func:`_noise_levels`,
     three times faster than drawing normal floats.
     """
-    u = rng.integers(0, 65536, size=image.shape, dtype=np.uint16)
-    noisy = _noise_levels(float(std))[u]
+    u = rng.integers(0, 65536, size=shape, dtype=np.uint16)
+    return _noise_levels(float(std))[u]
+
+
+def add_noise(image, std, rng, field=None):
+    """Add Gaussian sensor noise of ``std`` gray levels to a uint8 image, rounding and
+    clipping (``field``: the :func:`noise_field` drawn beforehand from ``rng``)."""
+    noisy = noise_field(image.shape, std, rng) if field is None else field.copy()
     noisy += image
     return np.clip(noisy, 0, 255).astype(np.uint8)
 
 
-def finish_image(spec, image, rng):
-    """Gray conversion and sensor noise of a rendered colour image (uint8 in, uint8 out)."""
+def finish_image(spec, image, rng, field=None):
+    """Gray conversion and sensor noise of a rendered colour image (uint8 in, uint8 out);
+    ``field``: the noise, drawn beforehand (see :meth:`RenderSession.noise_fields`)."""
     if spec.camera.color == "gray":
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
     if spec.camera.noise_std > 0:
-        image = add_noise(image, spec.camera.noise_std, rng)
+        image = add_noise(image, spec.camera.noise_std, rng, field)
     return image
 
 
@@ -300,11 +307,25 @@ class RenderSession:
                           else np.round(acc / len(poses)).astype(np.uint8))
         return images
 
-    def finish(self, k, images):
+    def finish(self, k, images, fields=None):
         """The camera's output of frame ``k``: gray conversion and sensor noise (the noise
-        stream of frame ``k``), uint8."""
+        stream of frame ``k``), uint8; ``fields``: :meth:`noise_fields` of ``k``, drawn
+        beforehand (e.g. in another thread while the frame renders)."""
         rng = child_rng(self.spec.seed, "noise", 0, k)
-        return [finish_image(self.spec, im, rng) for im in images]
+        fields = fields or [None] * len(images)
+        return [finish_image(self.spec, im, rng, f) for im, f in zip(images, fields,
+                                                                       strict=True)]
+
+    def noise_fields(self, k):
+        """The sensor noise of frame ``k``'s image(s) (int16, one per camera), or None
+        without noise: :meth:`finish` gives the same bytes with them as without."""
+        c = self.spec.camera
+        if c.noise_std <= 0:
+            return None
+        rng = child_rng(self.spec.seed, "noise", 0, k)
+        shape = (c.height, c.width) if c.color == "gray" else (c.height, c.width, 3)
+        return [noise_field(shape, c.noise_std, rng) for _ in range(1 if self.stereo is None
+                                                                    else 2)]
 
     def reference_image(self):
         """The desired view without occluders, as the camera gives it (uint8)."""
