@@ -8,7 +8,7 @@ import vsreplay
 ROOT = Path(vsreplay.__file__).parent
 # each layer may import itself and the layers listed before it
 LAYERS = ["errors", "limits", "fileio", "outputs", "geometry", "dataset", "features", "synth",
-          "replay", "servo", "reports", "cli"]
+          "replay", "servo", "sweeps", "reports", "cli"]
 
 
 def _layer(module):

@@ -6,6 +6,7 @@ on stderr naming the file, field or frame).
 
 import argparse
 import json
+import os
 import signal
 import sys
 from pathlib import Path
@@ -105,6 +106,20 @@ def _parser():
                     "(recording.rrd: camera path and frustum, features, errors, screw, joints, "
                     "rendered frames) and the camera trajectory in TUM format "
                     "(trajectory.tum) to each servo run folder")
+
+    sw = sub.add_parser("sweep", help="run a sweep: scenarios x axes x seeds x trackers, on "
+                        "local processes or a Dask cluster, with statistics")
+    sw.add_argument("spec", type=Path, help="the sweep spec (TOML)")
+    sw.add_argument("--workers", type=int, default=max(os.cpu_count() or 1, 1),
+                    help="local worker processes (default: one per core)")
+    sw.add_argument("--scheduler", help="a Dask scheduler address (tcp://host:port): run "
+                    "the units on its workers instead (the --out folder on a shared file "
+                    "system)")
+    sw.add_argument("--out", type=Path, help="the sweep folder (default sweeps/NAME); an "
+                    "existing one of the same sweep is resumed")
+    sw.add_argument("--dry-run", action="store_true", help="print the plan and its estimated "
+                    "cost, run nothing")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
 
     ex = sub.add_parser("export", help="rerun recordings and TUM trajectories of run "
                         "folders and datasets")
@@ -487,6 +502,46 @@ def cmd_score(args):
     print(f"runs: {args.out} (scorecard.json)")
 
 
+def cmd_sweep(args):
+    from tqdm import tqdm
+
+    from vsreplay.sweeps.run import check_sweep_destination, estimate, plan_sweep, run_sweep
+    from vsreplay.sweeps.spec import load_sweep_spec
+
+    if args.workers < 1:
+        raise InputError(f"--workers: expected at least 1, found {args.workers}")
+    spec, base = load_sweep_spec(args.spec)
+    out = args.out or Path("sweeps") / single_component_name(spec.name)
+    jobs = plan_sweep(spec, base)
+    check_sweep_destination(out, spec, [args.spec])
+    plan = estimate(jobs)
+    print(f"sweep {spec.name}: {plan['sequences']} sequences ({plan['frames']} frames), "
+          f"{plan['render_units']} render and {plan['score_units']} score units; estimated "
+          f"{plan['estimated_render_s'] / 60:.1f} min of rendering and "
+          f"{plan['estimated_track_s'] / 60:.1f} min of tracking (CPU), before reuse")
+    if args.dry_run:
+        for j in jobs:
+            labels = ", ".join(f"{k}={v}" for k, v in j["labels"].items())
+            print(f"  {j['render_key']}  seed {j['seed']}  {labels}  -> "
+                  f"{', '.join(j['trackers'])}")
+        return
+    with tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="sequence",
+              disable=True if args.quiet else None, file=sys.stderr) as bar:
+        doc = run_sweep(spec, base, out, workers=args.workers, scheduler=args.scheduler,
+                        progress=lambda rows: bar.update(1), inputs=[args.spec])
+    c = doc["counts"]
+    print(f"sweep {spec.name}: {c.get('computed', 0)} computed, {c.get('reused', 0)} reused, "
+          f"{c.get('failed', 0)} failed units in {doc['wall_time_s']:.1f} s -> {out}")
+    for f in doc["failures"][:5]:
+        print(f"  failed: {f['sequence']} {f['tracker']}: {f['message']}")
+
+
+def single_component_name(name):
+    from vsreplay.outputs import single_component
+
+    return single_component(name, "sweep name")
+
+
 def cmd_export(args):
     from vsreplay.dataset import is_dataset
     from vsreplay.outputs import check_destination
@@ -657,7 +712,7 @@ def _servo_list():
 
 
 _COMMANDS = {"demo": cmd_demo, "score": cmd_score, "report": cmd_report, "gate": cmd_gate,
-             "servo": cmd_servo, "export": cmd_export,
+             "servo": cmd_servo, "export": cmd_export, "sweep": cmd_sweep,
              "list": cmd_list, "generate": cmd_generate,
              "validate": cmd_validate, "info": cmd_info}
 

@@ -1,0 +1,178 @@
+"""Sweeps: the plan, content-hashed units, the local pool and a Dask LocalCluster, resume."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from vsreplay.cli import main
+from vsreplay.sweeps.run import plan_sweep, read_sweep, run_sweep
+from vsreplay.sweeps.spec import load_sweep_spec, parse_sweep_spec
+
+CATALOGUE = Path(__file__).parents[1] / "datasets" / "sweeps" / "occlusion-clutter.toml"
+# the catalogue sweep (3 occlusion levels x 2 clutter densities x 3 seeds x 3 trackers),
+# made cheap: 12 frames at 160x120
+SMALL = ["frames=12", "camera.width=160", "camera.height=120", "camera.fx=150.0",
+         "camera.fy=150.0"]
+
+
+def small_spec(tmp_path, **changes):
+    import tomllib
+
+    data = tomllib.loads(CATALOGUE.read_text())
+    data["set"] = SMALL
+    data["scenario"] = "occlusion-sweep"
+    data.update(changes)
+    path = tmp_path / "sweep.toml"
+    path.write_text(_toml(data))
+    return path
+
+
+def _value(v):
+    """A TOML value (inline tables for dicts; JSON's syntax for the rest fits TOML)."""
+    import json
+
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    return json.dumps(v)
+
+
+def _toml(data):
+    lines = [f"{k} = {_value(v)}" for k, v in data.items() if k != "axes"]
+    for ax in data.get("axes", []):
+        lines.append("[[axes]]")
+        lines += [f"{k} = {_value(v)}" for k, v in ax.items()]
+    return "\n".join(lines) + "\n"
+
+
+def test_the_plan_is_the_product_of_axes_and_seeds(tmp_path):
+    spec, base = load_sweep_spec(small_spec(tmp_path))
+    jobs = plan_sweep(spec, base)
+    assert len(jobs) == 3 * 2 * 3
+    assert {tuple(sorted(j["labels"].items())) for j in jobs} == {
+        (("clutter", c), ("occlusion", o)) for o in (0.2, 0.4, 0.6) for c in (0.0, 40.0)}
+    assert len({j["render_key"] for j in jobs}) == 18  # every sequence its own hash
+    # the hash is of the content: the same plan again gives the same keys
+    assert [j["render_key"] for j in plan_sweep(spec, base)] == [j["render_key"] for j in jobs]
+    one = [j for j in jobs if j["seed"] == 1 and j["labels"] == {"occlusion": 0.4,
+                                                                  "clutter": 40.0}][0]
+    assert one["spec"]["clutter"]["density_per_m2"] == 40.0
+    assert one["spec"]["occluders"][0]["coverage"][2] == [0.5, 0.4]
+    assert one["spec"]["seed"] == 1 and one["spec"]["camera"]["width"] == 160
+
+
+def test_subset_and_ranges():
+    spec = parse_sweep_spec({"name": "s", "scenario": "book-clean", "axes": [
+        {"name": "blur", "path": "camera.noise_std", "range": {"start": 0, "stop": 2,
+                                                               "num": 3}},
+        {"path": "clutter.density_per_m2", "values": [0.0, 10.0]}],
+        "subset": [{"blur": 1.0}], "seeds": [5]})
+    jobs = plan_sweep(spec, CATALOGUE.parent)
+    assert [j["labels"] for j in jobs] == [{"blur": 1.0, "clutter.density_per_m2": 0.0},
+                                           {"blur": 1.0, "clutter.density_per_m2": 10.0}]
+
+
+BAD = [  # id, spec changes, message
+    ("unknown-axis-path", {"axes": [{"path": "clutter.densty", "values": [1.0]}]},
+     "densty"),
+    ("empty-product", {"subset": [{"occlusion": 0.9}]}, "not one of the axis's labels"),
+    ("empty-values", {"axes": [{"path": "clutter.density_per_m2", "values": []}]},
+     "'values' is empty"),
+    ("unknown-tracker", {"trackers": ["seed", "nope"]}, "no such tracker"),
+    ("bad-value", {"axes": [{"path": "camera.noise_std", "values": [-1.0]}]},
+     "camera.noise_std"),
+]
+
+
+@pytest.mark.parametrize("changes, message", [b[1:] for b in BAD], ids=[b[0] for b in BAD])
+def test_bad_sweeps_are_one_line_exit_2(tmp_path, capsys, changes, message):
+    path = small_spec(tmp_path, **changes)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err, err
+    assert not out.exists()
+
+
+def test_a_scheduler_that_does_not_answer_is_exit_2_within_the_timeout(tmp_path, capsys):
+    path = small_spec(tmp_path)
+    t0 = time.perf_counter()
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o"),
+                 "--scheduler", "tcp://127.0.0.1:9"]) == 2
+    assert time.perf_counter() - t0 < 20.0  # SCHEDULER_TIMEOUT_S = 10 s, plus start-up
+    err = capsys.readouterr().err
+    assert "--scheduler tcp://127.0.0.1:9: no answer within 10 s" in err, err
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sweep")
+    path = small_spec(root)
+    spec, base = load_sweep_spec(path)
+    doc = run_sweep(spec, base, root / "local", workers=2)
+    return spec, base, root, doc
+
+
+def test_the_local_pool_runs_every_unit(local_sweep):
+    spec, _, root, doc = local_sweep
+    assert doc["counts"] == {"computed": 54}
+    _, res = read_sweep(root / "local")
+    assert len(res) == 54 and set(res["tracker"]) == {"seed", "ecc", "klt"}
+    assert res["frames"].eq(12).all()
+    assert len(list((root / "local" / "units" / "datasets").iterdir())) == 18
+    stats = doc["statistics"]
+    assert {m["tracker"] for m in stats["metrics"]} == {"seed", "ecc", "klt"}
+    assert {p["b"] for p in stats["paired"]} == {"ecc", "klt"}
+
+
+def test_a_dask_local_cluster_gives_the_same_bytes(local_sweep, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec, base, root, _ = local_sweep
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, host="127.0.0.1") as cluster, \
+            distributed.Client(cluster) as client:
+        doc = run_sweep(spec, base, tmp_path / "dask", scheduler=client)
+    assert doc["counts"] == {"computed": 54}
+    assert (tmp_path / "dask" / "results.parquet").read_bytes() == \
+        (root / "local" / "results.parquet").read_bytes()
+    for sub in ("datasets", "runs"):
+        assert sorted(p.name for p in (tmp_path / "dask" / "units" / sub).iterdir()) == \
+            sorted(p.name for p in (root / "local" / "units" / sub).iterdir())
+
+
+def test_a_killed_sweep_resumes_computing_only_the_missing_units(local_sweep, tmp_path):
+    spec, base, root, _ = local_sweep
+    path = small_spec(tmp_path)
+    out = tmp_path / "resumed"
+    proc = subprocess.Popen([sys.executable, "-m", "vsreplay.cli", "sweep", str(path),
+                             "--out", str(out), "--workers", "2", "--quiet"],
+                            start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    runs = out / "units" / "runs"
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:
+        done = [p for p in runs.iterdir() if not p.name.startswith(".")] \
+            if runs.is_dir() else []
+        if len(done) >= 12:
+            break
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "sweep.json").exists()  # killed: not finished
+    finished = {p.name for p in runs.iterdir() if not p.name.startswith(".")}
+    assert 12 <= len(finished) < 54
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    units = pd.read_parquet(out / "units.parquet")
+    counts = units["status"].value_counts().to_dict()
+    assert counts.get("failed", 0) == 0
+    assert counts["reused"] >= len(finished)  # every finished run is valid and reused
+    assert counts["reused"] + counts["computed"] == 54
+    assert (out / "results.parquet").read_bytes() == \
+        (root / "local" / "results.parquet").read_bytes()

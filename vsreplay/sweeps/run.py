@@ -1,0 +1,270 @@
+"""Plan a sweep, run its sequences on a local process pool or a Dask cluster, collect.
+
+A sweep folder::
+
+    .vsreplay-sweep   marker: the spec's hash (a folder of another sweep is refused)
+    units/datasets/<key>/, units/runs/<key>/
+                      the units' outputs, named by content hash (see units.py)
+    results.parquet   one row per (sequence, tracker): sequence key, seed, tracker, the
+                      axes' labels (axis:NAME), the headline metrics; sorted, no timings:
+                      byte-identical whichever workers ran the units
+    units.parquet     per row: status (computed / reused / failed), message, seconds
+    sweep.json        kind "sweep", the resolved spec, versions, counts, the statistics
+                      (written last: a sweep folder without it is incomplete)
+
+Local workers are processes started fresh (``spawn``: an EGL context does not survive
+``fork``), each with its own renderer on one llvmpipe thread. With ``scheduler``, the
+sequences go to a Dask ``distributed`` scheduler; its workers need the project installed
+and the sweep folder on a shared file system (the units write there).
+"""
+
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from vsreplay.errors import InputError
+from vsreplay.outputs import check_destination, json_text, write_file_atomic
+from vsreplay.sweeps import units
+from vsreplay.sweeps.spec import combinations, sequence_spec
+
+MARKER = ".vsreplay-sweep"
+SCHEDULER_TIMEOUT_S = 10
+#: Cost model of the dry run, measured on this project's machines (2 cores, llvmpipe):
+#: ms per rendered frame per megapixel (with shadows about twice), ms per tracked frame.
+RENDER_MS_PER_MPIX = 160.0
+TRACK_MS = {"seed": 3.0, "ecc": 15.0, "klt": 4.0, "orb": 12.0, "sift": 40.0}
+
+
+def spec_hash(spec):
+    return hashlib.sha256(json.dumps(spec.resolved(), sort_keys=True).encode()).hexdigest()[:20]
+
+
+def plan_sweep(spec, base_dir):
+    """The jobs of a sweep: one dict per sequence (see :func:`units.run_sequence`).
+
+    Raises
+    ------
+    SpecError, InputError
+        An axis path or value the spec does not accept, an empty plan, an unknown tracker.
+    """
+    from vsreplay.replay.scoring import make_tracker_factory
+
+    for t in spec.trackers:
+        make_tracker_factory(t)
+    info = units.versions()
+    jobs = []
+    for labels, values, seed in combinations(spec):
+        synth, path = sequence_spec(spec, base_dir, values, seed)
+        data = synth.resolved()
+        rkey = units.render_key(data, info)
+        jobs.append({"spec": data, "base_dir": str(path.parent), "render_key": rkey,
+                     "score_keys": {t: units.score_key(rkey, t, spec.fail_px, info)
+                                    for t in spec.trackers},
+                     "trackers": list(spec.trackers), "labels": labels, "seed": int(seed),
+                     "fail_px": spec.fail_px, "frames": synth.frames,
+                     "pixels": synth.camera.width * synth.camera.height})
+    keys = [j["render_key"] for j in jobs]
+    if len(set(keys)) != len(keys):
+        raise InputError(f"sweep '{spec.name}': two combinations give the same sequence (an "
+                         f"axis whose values do not change the spec?)")
+    return jobs
+
+
+def estimate(jobs):
+    """The dry run's figures: sequences, units, frames, estimated CPU seconds."""
+    frames = sum(j["frames"] for j in jobs)
+    render_s = sum(j["frames"] * j["pixels"] / 1e6 * RENDER_MS_PER_MPIX for j in jobs) / 1e3
+    track_s = sum(j["frames"] * TRACK_MS.get(t, 10.0) for j in jobs for t in j["trackers"]) / 1e3
+    return {"sequences": len(jobs), "render_units": len(jobs),
+            "score_units": sum(len(j["trackers"]) for j in jobs), "frames": frames,
+            "estimated_render_s": render_s, "estimated_track_s": track_s}
+
+
+def check_sweep_destination(out_dir, spec, inputs=()):
+    """Refuse ``out_dir`` when it is an input, inside one or inside another vsreplay output,
+    or an existing folder that is not this sweep's (by its marker)."""
+    check_destination(out_dir, inputs, "sweep folder")
+    out = Path(out_dir)
+    if out.exists():
+        marker = out / MARKER
+        if not out.is_dir():
+            raise InputError(f"sweep folder {out}: exists and is not a folder")
+        if marker.is_file():
+            if marker.read_text().strip() != spec_hash(spec):
+                raise InputError(f"sweep folder {out}: holds another sweep (its spec differs); "
+                                 f"choose another --out")
+        elif any(out.iterdir()):
+            raise InputError(f"sweep folder {out}: exists, is not empty and is not a vsreplay "
+                             f"sweep folder; choose another --out")
+
+
+# --------------------------------------------------------------------------- executors
+
+
+def _local(jobs, root, workers, done):
+    """Run jobs on ``workers`` fresh processes; a pool broken by a killed worker is
+    rebuilt and its unfinished jobs run again (once)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    pending, attempts = list(jobs), 0
+    while pending and attempts < 2:
+        attempts += 1
+        failed = []
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                                 initializer=units.prepare_worker) as pool:
+            futs = {pool.submit(units.run_sequence, j, str(root)): j for j in pending}
+            for fut in as_completed(futs):
+                try:
+                    done(futs[fut], fut.result())
+                except BrokenProcessPool:
+                    failed.append(futs[fut])
+        pending = failed
+    for job in pending:
+        done(job, [units._row(job, t, "failed", message="worker died twice") for t in
+                   job["trackers"]])
+
+
+def connect(address, timeout_s=SCHEDULER_TIMEOUT_S):
+    """A Dask ``distributed.Client`` of the scheduler at ``address``; InputError when it
+    does not answer within ``timeout_s``."""
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover
+        raise InputError("--scheduler: Dask distributed is not installed") from None
+    try:
+        return Client(address, timeout=f"{timeout_s}s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise InputError(f"--scheduler {address}: no answer within {timeout_s} s "
+                         f"({type(e).__name__}: {str(e).splitlines()[0][:160]})") from None
+
+
+def _dask(jobs, root, client, done):
+    from distributed import as_completed
+
+    futs = {client.submit(units.run_sequence, j, str(root), pure=False, retries=1,
+                          key=f"vsreplay-sequence-{j['render_key']}"): j for j in jobs}
+    for fut in as_completed(list(futs)):
+        job = futs[fut]
+        try:
+            done(job, fut.result())
+        except Exception as e:  # a worker lost twice, or an error outside the unit
+            done(job, [units._row(job, t, "failed", message=f"{type(e).__name__}: "
+                                  f"{str(e)[:200]}") for t in job["trackers"]])
+
+
+# --------------------------------------------------------------------------- the sweep
+
+
+def run_sweep(spec, base_dir, out_dir, *, workers=1, scheduler=None, progress=None,
+              inputs=()):
+    """Run a sweep into ``out_dir`` (resuming it) and write its results.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    base_dir : Path
+        The sweep spec's folder.
+    out_dir : Path
+    workers : int
+        Local worker processes (ignored with ``scheduler``).
+    scheduler : str or None
+        A Dask scheduler address (``tcp://host:port``), or a ``distributed.Client``.
+    progress : callable, optional
+        Called with the rows of each finished sequence.
+    inputs : iterable of Path
+        Files read (the sweep spec).
+
+    Returns
+    -------
+    dict
+        The content of ``sweep.json``.
+    """
+    jobs = plan_sweep(spec, base_dir)
+    check_sweep_destination(out_dir, spec, inputs)
+    client = None
+    if scheduler is not None:
+        client = connect(scheduler) if isinstance(scheduler, str) else scheduler
+    out = Path(out_dir)
+    (out / "units").mkdir(parents=True, exist_ok=True)
+    (out / MARKER).write_text(spec_hash(spec) + "\n")
+    rows = []
+
+    def done(job, job_rows):
+        rows.extend(job_rows)
+        if progress is not None:
+            progress(job_rows)
+
+    t0 = time.perf_counter()
+    try:
+        if client is not None:
+            _dask(jobs, out / "units", client, done)
+        else:
+            _local(jobs, out / "units", workers, done)
+    finally:
+        if client is not None and isinstance(scheduler, str):
+            client.close()
+    return write_results(out, spec, jobs, rows, time.perf_counter() - t0,
+                         executor="dask" if client is not None else f"local:{workers}")
+
+
+RESULT_COLUMNS = ("sequence", "seed", "tracker")
+
+
+def results_frame(rows):
+    """The results table (sorted by sequence and tracker; no status or timing columns)."""
+    df = pd.DataFrame(rows)
+    drop = ["status", "message", "seconds"]
+    df = df.drop(columns=[c for c in drop if c in df.columns])
+    return df.sort_values(["sequence", "tracker"], kind="stable").reset_index(drop=True)
+
+
+def write_results(out, spec, jobs, rows, seconds, executor):
+    """results.parquet, units.parquet and sweep.json of a finished sweep."""
+    from vsreplay.sweeps.summary import sweep_statistics
+
+    df = pd.DataFrame(rows)
+    res = results_frame(rows)
+    tmp = out / f".results.parquet.partial-{os.getpid()}"
+    res.to_parquet(tmp, index=False)
+    os.replace(tmp, out / "results.parquet")
+    status = df[["sequence", "tracker", "status", "message", "seconds"]].sort_values(
+        ["sequence", "tracker"], kind="stable")
+    tmp = out / f".units.parquet.partial-{os.getpid()}"
+    status.to_parquet(tmp, index=False)
+    os.replace(tmp, out / "units.parquet")
+    counts = {k: int(v) for k, v in df["status"].value_counts().sort_index().items()}
+    doc = {"kind": "sweep", "name": spec.name, "spec": spec.resolved(),
+           "versions": units.versions(), "plan": estimate(jobs), "executor": executor,
+           "wall_time_s": seconds, "counts": counts,
+           "failures": [{"sequence": r["sequence"], "tracker": r["tracker"],
+                         "message": r["message"]} for r in rows if r["status"] == "failed"],
+           "axes": [a.label for a in spec.axes],
+           "statistics": sweep_statistics(res, spec)}
+    write_file_atomic(out / "sweep.json", json_text(doc), what="sweep.json")
+    return doc
+
+
+def is_sweep(path):
+    """Whether ``path`` is a finished sweep folder (sweep.json of kind "sweep", results)."""
+    from vsreplay.fileio import folder_document
+
+    doc = folder_document(path, "sweep.json", "results.parquet")
+    return doc is not None and doc.get("kind") == "sweep"
+
+
+def read_sweep(path):
+    """``(sweep.json dict, results DataFrame)``; InputError if ``path`` is not a sweep."""
+    from vsreplay.fileio import read_document
+
+    path = Path(path)
+    if not is_sweep(path):
+        raise InputError(f"{path}: not a finished vsreplay sweep folder (sweep.json of kind "
+                         f"'sweep', results.parquet)")
+    return read_document(path / "sweep.json", "sweep.json"), pd.read_parquet(
+        path / "results.parquet")

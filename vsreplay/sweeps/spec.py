@@ -1,0 +1,194 @@
+"""Sweep specs: a base scenario, axes of ``--set`` overrides, seeds and trackers (TOML).
+
+::
+
+    name = "occlusion-clutter"
+    scenario = "occlusion-sweep"          # a synth catalogue name or a SPEC.toml beside this
+    set = ["frames=40"]                   # overrides of every sequence
+    seeds = [1, 2, 3]
+    trackers = ["seed", "ecc", "klt"]
+
+    [[axes]]
+    name = "clutter"                      # default: the path
+    path = "clutter.density_per_m2"
+    values = [0.0, 40.0]                  # or range = { start = 0, stop = 40, num = 2 }
+
+    [[axes]]
+    name = "occlusion"
+    path = "occluders.0.coverage"
+    values = [[[0.0, 0.0], [1.0, 0.0]], [[0.0, 0.0], [0.5, 0.4], [1.0, 0.4]]]
+    labels = [0.0, 0.4]                   # what the reports plot (numbers or names)
+
+The plan is the product of the axes' values and the seeds (or only the combinations
+listed in ``subset``, as ``{axis name = label}`` tables); every combination is one
+rendered sequence, scored by every tracker. A combination's synth spec is the base
+scenario with ``set``, the axes' values and ``seed`` applied, validated like any spec: an
+axis path the spec does not have is an error before any work.
+"""
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import Field, ValidationError, model_validator
+
+from vsreplay.errors import SpecError
+from vsreplay.synth.spec import _format_error, _Model
+
+MAX_SWEEP_SEQUENCES = 10_000
+
+
+class Range(_Model):
+    """``num`` evenly spaced numbers from ``start`` to ``stop`` (both included)."""
+
+    start: Annotated[float, Field(allow_inf_nan=False)]
+    stop: Annotated[float, Field(allow_inf_nan=False)]
+    num: Annotated[int, Field(ge=1, le=1000)]
+
+
+class Axis(_Model):
+    """One swept spec field."""
+
+    path: Annotated[str, Field(min_length=1)]
+    name: str | None = None
+    values: list[Any] | None = None
+    range: Range | None = None
+    labels: list[float | str] | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if (self.values is None) == (self.range is None):
+            raise ValueError("give exactly one of 'values' and 'range'")
+        n = len(self.resolved_values())
+        if n == 0:
+            raise ValueError("'values' is empty")
+        if self.labels is not None and len(self.labels) != n:
+            raise ValueError(f"'labels' has {len(self.labels)} entries, 'values' {n}")
+        return self
+
+    @property
+    def label(self):
+        """The axis's name in tables and reports."""
+        return self.name or self.path
+
+    def resolved_values(self):
+        """The values set into the spec."""
+        if self.range is not None:
+            r = self.range
+            return [float(v) for v in np.linspace(r.start, r.stop, r.num)]
+        return list(self.values)
+
+    def resolved_labels(self):
+        """What tables and reports show for each value (the labels, else the values when
+        they are numbers or strings, else their position)."""
+        vals = self.resolved_values()
+        if self.labels is not None:
+            return list(self.labels)
+        if all(isinstance(v, int | float | str) and not isinstance(v, bool) for v in vals):
+            return vals
+        return list(range(len(vals)))
+
+
+class SweepSpec(_Model):
+    """A sweep (see the module docstring)."""
+
+    name: Annotated[str, Field(min_length=1)]
+    description: str = ""
+    scenario: str
+    set: tuple[str, ...] = ()
+    axes: tuple[Axis, ...] = ()
+    seeds: Annotated[tuple[Annotated[int, Field(ge=0, le=2**63 - 1)], ...],
+                     Field(min_length=1)] = (0,)
+    trackers: Annotated[tuple[str, ...], Field(min_length=1)] = ("seed",)
+    subset: tuple[dict[str, float | str], ...] | None = None
+    fail_px: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 10.0
+
+    @model_validator(mode="after")
+    def _names(self):
+        labels = [a.label for a in self.axes]
+        if len(set(labels)) != len(labels):
+            raise ValueError(f"two axes share a name: {labels}")
+        if len(set(self.trackers)) != len(self.trackers):
+            raise ValueError(f"'trackers' lists a tracker twice: {self.trackers}")
+        return self
+
+    def resolved(self):
+        """Every field, defaults filled in, as JSON-ready data."""
+        return self.model_dump(mode="json")
+
+
+def parse_sweep_spec(data, source="<sweep spec>"):
+    """Validate a sweep spec given as a dict; SpecError naming ``source`` and the field."""
+    try:
+        return SweepSpec.model_validate(data)
+    except ValidationError as err:
+        raise SpecError(_format_error(err, source)) from None
+
+
+def load_sweep_spec(path):
+    """A sweep spec from a TOML file: ``(spec, folder of the file)``."""
+    from vsreplay.synth.spec import read_spec_data
+
+    path = Path(path)
+    return parse_sweep_spec(read_spec_data(path), str(path)), path.resolve().parent
+
+
+def combinations(spec):
+    """The plan's sequences: a list of ``(axis labels dict, axis values dict, seed)``.
+
+    Raises
+    ------
+    SpecError
+        An empty product (a ``subset`` that matches nothing), a subset entry naming an
+        unknown axis or label, or more than :data:`MAX_SWEEP_SEQUENCES` sequences.
+    """
+    import itertools
+
+    axes = spec.axes
+    grids = [list(zip(a.resolved_labels(), a.resolved_values(), strict=True)) for a in axes]
+    combos = []
+    for picks in itertools.product(*grids):
+        labels = {a.label: lab for a, (lab, _) in zip(axes, picks, strict=True)}
+        values = {a.path: val for a, (_, val) in zip(axes, picks, strict=True)}
+        combos.append((labels, values))
+    if spec.subset is not None:
+        known = {a.label: a.resolved_labels() for a in axes}
+        for i, entry in enumerate(spec.subset):
+            for k, v in entry.items():
+                if k not in known:
+                    raise SpecError(f"subset.{i}: no axis named {k!r}; axes: "
+                                    f"{', '.join(known) or 'none'}")
+                if v not in known[k]:
+                    raise SpecError(f"subset.{i}.{k}: {v!r} is not one of the axis's labels "
+                                    f"{known[k]}")
+        combos = [c for c in combos if any(all(c[0][k] == v for k, v in e.items())
+                                           for e in spec.subset)]
+    out = [(labels, values, seed) for labels, values in combos for seed in spec.seeds]
+    if not out:
+        raise SpecError(f"sweep '{spec.name}': the plan is empty (no combination of the axes "
+                        f"matches 'subset')")
+    if len(out) > MAX_SWEEP_SEQUENCES:
+        raise SpecError(f"sweep '{spec.name}': {len(out)} sequences, more than the limit "
+                        f"{MAX_SWEEP_SEQUENCES}")
+    return out
+
+
+def sequence_spec(spec, base_dir, values, seed):
+    """The synth ScenarioSpec of one combination (``set``, the axes' values, the seed)."""
+    from vsreplay.synth.scenarios import resolve
+    from vsreplay.synth.spec import apply_overrides, parse_override, parse_spec, read_spec_data
+
+    name = spec.scenario
+    p = Path(name)
+    if (p.suffix == ".toml" or "/" in name) and not p.is_absolute():
+        name = str(Path(base_dir) / p)
+    path = resolve(name)
+    data = read_spec_data(path)
+    overrides = [parse_override(o) for o in spec.set]
+    overrides += [(k.split("."), v) for k, v in values.items()]
+    overrides.append((["seed"], int(seed)))
+    data = apply_overrides(data, overrides)
+    where = f"sweep '{spec.name}' ({path.name} with " + ", ".join(
+        [*spec.set, *(f"{k}={v!r}" for k, v in values.items()), f"seed={seed}"]) + ")"
+    return parse_spec(data, source=where), path
+
