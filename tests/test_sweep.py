@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -61,8 +62,8 @@ def test_the_plan_is_the_product_of_axes_and_seeds(tmp_path):
     assert len({j["render_key"] for j in jobs}) == 18  # every sequence its own hash
     # the hash is of the content: the same plan again gives the same keys
     assert [j["render_key"] for j in plan_sweep(spec, base)] == [j["render_key"] for j in jobs]
-    one = [j for j in jobs if j["seed"] == 1 and j["labels"] == {"occlusion": 0.4,
-                                                                  "clutter": 40.0}][0]
+    one = next(j for j in jobs if j["seed"] == 1 and j["labels"] == {"occlusion": 0.4,
+                                                                      "clutter": 40.0})
     assert one["spec"]["clutter"]["density_per_m2"] == 40.0
     assert one["spec"]["occluders"][0]["coverage"][2] == [0.5, 0.4]
     assert one["spec"]["seed"] == 1 and one["spec"]["camera"]["width"] == 160
@@ -121,7 +122,7 @@ def local_sweep(tmp_path_factory):
 
 
 def test_the_local_pool_runs_every_unit(local_sweep):
-    spec, _, root, doc = local_sweep
+    _, _, root, doc = local_sweep
     assert doc["counts"] == {"computed": 54}
     _, res = read_sweep(root / "local")
     assert len(res) == 54 and set(res["tracker"]) == {"seed", "ecc", "klt"}
@@ -148,7 +149,7 @@ def test_a_dask_local_cluster_gives_the_same_bytes(local_sweep, tmp_path):
 
 
 def test_a_killed_sweep_resumes_computing_only_the_missing_units(local_sweep, tmp_path):
-    spec, base, root, _ = local_sweep
+    root = local_sweep[2]
     path = small_spec(tmp_path)
     out = tmp_path / "resumed"
     proc = subprocess.Popen([sys.executable, "-m", "vsreplay.cli", "sweep", str(path),
@@ -176,3 +177,92 @@ def test_a_killed_sweep_resumes_computing_only_the_missing_units(local_sweep, tm
     assert counts["reused"] + counts["computed"] == 54
     assert (out / "results.parquet").read_bytes() == \
         (root / "local" / "results.parquet").read_bytes()
+
+
+def test_the_gate_checks_sweep_statistics_and_paired_not_worse(local_sweep, tmp_path, capsys):
+    from vsreplay.sweeps import stats
+    from vsreplay.sweeps.summary import SEED, _paired
+
+    _, _, root, doc = local_sweep
+    sweep = root / "local"
+    ecc = next(m for m in doc["statistics"]["metrics"] if m["tracker"] == "ecc"
+               and m["metric"] == "contour_error_mean_px")
+    _, res = read_sweep(sweep)
+    a, b = _paired(res, "klt", "ecc", "contour_error_mean_px")
+    bound = stats.not_worse(a, b, 0.0, "lower", rng=np.random.default_rng(SEED))["bound"]
+    config = tmp_path / "gate.toml"
+    config.write_text(f"""
+[sweep]
+trackers = ["ecc"]
+[sweep.metrics.contour_error_mean_px]
+max_mean = {ecc["mean"] + 1e-9}
+max_upper = {ecc["high"] - 1e-9}
+[[sweep.not_worse]]
+a = "klt"
+b = "ecc"
+metric = "contour_error_mean_px"
+margin = {bound + 1e-9}
+""")
+    assert main(["gate", str(sweep), "--config", str(config)]) == 1
+    out = capsys.readouterr().out.splitlines()
+    marks = [line.split()[0] for line in out if line.split()[:1] in (["PASS"], ["FAIL"])]
+    assert marks == ["PASS", "FAIL", "PASS"]  # mean just under, upper bound just over
+    assert any("klt not worse than ecc" in line for line in out)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[sweep.metrics.contour_error_mean_px]\nmax_avg = 1\n", "unknown key 'max_avg'"),
+    ("[sweep.metrics.time_median_ms]\nmax_mean = 1\n", "a sweep gates the statistics of"),
+    ("[[sweep.not_worse]]\na = 'seed'\nb = 'nope'\nmetric = 'corner_rms_mean_px'\n"
+     "margin = 1\n", "'nope' is not a tracker of the sweep"),
+    ("[metrics.contour_error_mean_px]\nmax = 1\n", "no [sweep] part for the sweep folder"),
+])
+def test_bad_sweep_gates_are_exit_2(local_sweep, tmp_path, capsys, text, message):
+    config = tmp_path / "gate.toml"
+    config.write_text(text)
+    assert main(["gate", str(local_sweep[2] / "local"), "--config", str(config)]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_the_sweep_report(local_sweep, tmp_path):
+    from vsreplay.reports.html import write_report
+
+    html = write_report([local_sweep[2] / "local"], tmp_path / "r.html").read_text()
+    assert "Sweep occlusion-clutter" in html
+    assert html.count("<h3>Robustness: failures per 100 frames") == 1
+    assert html.count("<h3>Mean contour error over the first two axes") == 1
+    # 2 paired comparisons x 4 headline metrics, one table row each
+    assert html.count("<td class=\"name\">seed</td><td class=\"name\">") == 8
+
+
+def test_servo_trials_as_units_of_a_sweep(tmp_path, capsys):
+    path = tmp_path / "laws.toml"
+    path.write_text(_toml({
+        "name": "laws", "scenario": "book-clean", "seeds": [1, 2], "trackers": [],
+        "laws": ["hybrid", "2half-d"],
+        "servo": {"source": "noise:gaussian", "set": ["control.max_steps=300",
+                                                      "control.tolerance=2e-3",
+                                                      "noise.sigma_px=0.5"]}}))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    servo = pd.read_parquet(out / "servo_results.parquet")
+    assert sorted(servo["law"]) == ["2half-d", "2half-d", "hybrid", "hybrid"]
+    # each trial is the servo run vsreplay servo gives for the same spec
+    from vsreplay.servo.runs import read_servo_run
+
+    row = servo[(servo["law"] == "hybrid") & (servo["seed"] == 1)].iloc[0]
+    run, _ = read_servo_run(out / "units" / "servo" / row["run"])
+    assert run["spec"]["seed"] == 1 and run["source"] == "noise:gaussian"
+    assert row["final_position_error_mm"] == run["summary"]["final_position_error_mm"]["value"]
+    # the seed draws the noise: two seeds, two different runs
+    h = servo[servo["law"] == "hybrid"]["final_position_error_mm"].to_numpy()
+    assert h[0] != h[1]
+    doc = read_sweep(out)[0]
+    rate = next(m for m in doc["servo_statistics"]["metrics"] if m["law"] == "hybrid"
+                and m["metric"] == "converged")
+    assert rate["n"] == 2 and rate["mean"] == servo[servo["law"] == "hybrid"][
+        "converged"].mean()
+    # again: every trial reused
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    assert set(pd.read_parquet(out / "units.parquet")["status"]) == {"reused"}
+    assert "4 reused" in capsys.readouterr().out

@@ -516,14 +516,15 @@ def cmd_sweep(args):
     check_sweep_destination(out, spec, [args.spec])
     plan = estimate(jobs)
     print(f"sweep {spec.name}: {plan['sequences']} sequences ({plan['frames']} frames), "
-          f"{plan['render_units']} render and {plan['score_units']} score units; estimated "
+          f"{plan['render_units']} render, {plan['score_units']} score and "
+          f"{plan['servo_units']} servo units; estimated "
           f"{plan['estimated_render_s'] / 60:.1f} min of rendering and "
           f"{plan['estimated_track_s'] / 60:.1f} min of tracking (CPU), before reuse")
     if args.dry_run:
         for j in jobs:
             labels = ", ".join(f"{k}={v}" for k, v in j["labels"].items())
             print(f"  {j['render_key']}  seed {j['seed']}  {labels}  -> "
-                  f"{', '.join(j['trackers'])}")
+                  f"{', '.join([*j['trackers'], *(s['law'] for s in j['servo'])])}")
         return
     with tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="sequence",
               disable=True if args.quiet else None, file=sys.stderr) as bar:
@@ -533,7 +534,7 @@ def cmd_sweep(args):
     print(f"sweep {spec.name}: {c.get('computed', 0)} computed, {c.get('reused', 0)} reused, "
           f"{c.get('failed', 0)} failed units in {doc['wall_time_s']:.1f} s -> {out}")
     for f in doc["failures"][:5]:
-        print(f"  failed: {f['sequence']} {f['tracker']}: {f['message']}")
+        print(f"  failed: {f['sequence']} {f['unit']} {f['tracker']}: {f['message']}")
 
 
 def single_component_name(name):
@@ -579,21 +580,32 @@ def cmd_export(args):
         print(f"{kind} {p} -> {target}")
 
 
-def cmd_report(args):
+def _runs_and_sweeps(paths):
+    """Sweep folders as they are, and the run folders given or below the other paths."""
     from vsreplay.replay.scoring import find_runs
+    from vsreplay.sweeps.run import is_sweep
+
+    sweeps = [p for p in paths if is_sweep(p)]
+    others = [p for p in paths if not is_sweep(p)]
+    return (find_runs(others) if others else []), sweeps
+
+
+def cmd_report(args):
     from vsreplay.reports.html import write_report
 
-    runs = find_runs(args.runs)
-    write_report(runs, args.out)
-    print(f"report: {args.out} ({len(runs)} runs)")
+    runs, sweeps = _runs_and_sweeps(args.runs)
+    write_report([*runs, *sweeps], args.out)
+    what = [f"{len(runs)} runs"] if runs else []
+    what += [f"{len(sweeps)} sweep" + ("s" if len(sweeps) != 1 else "")] if sweeps else []
+    print(f"report: {args.out} ({', '.join(what)})")
 
 
 def cmd_gate(args):
     from vsreplay.outputs import check_destination
-    from vsreplay.replay.scoring import find_runs
     from vsreplay.reports.gate import load_gate_config, run_gate, write_junit, write_markdown
 
-    runs = find_runs(args.runs)
+    found, sweeps = _runs_and_sweeps(args.runs)
+    runs = [*found, *sweeps]
     inputs = [*runs, args.config] + ([args.baseline] if args.baseline else [])
     outs = [(p, w) for p, w in ((args.junit, "--junit"), (args.markdown, "--markdown")) if p]
     for p, what in outs:

@@ -12,7 +12,22 @@ A gate configuration::
     max_relative = 1.5   # value <= 1.5 x the baseline run's value
 
 Every metric is a summary metric of :data:`vsreplay.replay.metrics.UNITS`; the keys
-are ``max``, ``min``, ``max_relative`` and ``min_relative`` (numbers). A metric whose
+are ``max``, ``min``, ``max_relative`` and ``min_relative`` (numbers).
+
+Sweep folders are gated by a ``[sweep]`` part, on the statistics over sequences::
+
+    [sweep]
+    trackers = ["seed"]            # the trackers the metric thresholds apply to (default all)
+    [sweep.metrics.contour_error_mean_px]
+    max_mean = 1.5                 # the tracker's mean over sequences
+    max_upper = 2.0                # the upper end of its 95 % interval
+    [sweep.metrics.precision_at_2px]
+    min_lower = 0.5                # the lower end of its 95 % interval
+    [[sweep.not_worse]]            # tracker a not worse than b by more than the margin
+    a = "seed"                     # (one-sided paired bootstrap bound of mean(a - b))
+    b = "ecc"
+    metric = "failures_per_100_frames"
+    margin = 5.0 A metric whose
 value is missing or None (not computable on that run) fails its checks. Results are
 written as Markdown (:func:`write_markdown`) or JUnit XML (:func:`write_junit`, one
 testcase per check). The CLI maps a passed gate to exit status 0, a failed one to 1
@@ -25,6 +40,8 @@ import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+
+import numpy as np
 
 from vsreplay.errors import InputError
 from vsreplay.fileio import read_document
@@ -49,6 +66,9 @@ __all__ = ["KINDS", "Check", "GateConfig", "GateResult", "Threshold", "format_te
 #: Threshold kinds: name -> (comparison, relative to the baseline).
 KINDS = {"max": ("<=", False), "min": (">=", False),
          "max_relative": ("<=", True), "min_relative": (">=", True)}
+#: Sweep threshold kinds: name -> (comparison, the statistic compared).
+SWEEP_KINDS = {"max_mean": ("<=", "mean"), "min_mean": (">=", "mean"),
+               "max_upper": ("<=", "high"), "min_lower": (">=", "low")}
 
 
 @dataclass(frozen=True)
@@ -69,12 +89,33 @@ class Threshold:
 
 
 @dataclass(frozen=True)
+class NotWorse:
+    """``[[sweep.not_worse]]``: tracker ``a`` not worse than ``b`` on ``metric`` by more
+    than ``margin`` (the metric's unit)."""
+
+    a: str
+    b: str
+    metric: str
+    margin: float
+
+
+@dataclass(frozen=True)
+class SweepGate:
+    """The ``[sweep]`` part of a configuration."""
+
+    thresholds: tuple[Threshold, ...] = ()
+    not_worse: tuple[NotWorse, ...] = ()
+    trackers: tuple[str, ...] | None = None
+
+
+@dataclass(frozen=True)
 class GateConfig:
     """A loaded gate configuration: its file and its thresholds in file order."""
 
     path: Path | None
     thresholds: tuple[Threshold, ...]
     not_computable: str = "fail"
+    sweep: SweepGate | None = None
 
     @property
     def needs_baseline(self):
@@ -132,7 +173,9 @@ class Check:
     @property
     def threshold_text(self):
         """The requirement, e.g. ``<= 0.5`` or ``<= 5.85 (1.5 x baseline)``."""
-        op, relative = KINDS[self.kind]
+        if self.kind == "not_worse":
+            return f"mean(a - b) within {_num(self.limit)} (one-sided 95 % bound)"
+        op, relative = KINDS.get(self.kind) or (SWEEP_KINDS[self.kind][0], False)
         op = _SHOWN[op][0]
         if not relative:
             return f"{op} {_num(self.threshold)}"
@@ -193,10 +236,12 @@ def load_gate_config(path):
 def parse_gate_config(data, path=None):
     """Check an already parsed configuration (a dict); see :func:`load_gate_config`."""
     where = str(path) if path is not None else "gate configuration"
-    extra = sorted(set(data) - {"metrics", "gate"})
+    extra = sorted(set(data) - {"metrics", "gate", "sweep"})
     if extra:
         raise InputError(f"{where}: unknown top-level field {extra[0]!r}; expected "
-                         f"[metrics.NAME] tables and an optional [gate] table")
+                         f"[metrics.NAME] tables, an optional [gate] table and an optional "
+                         f"[sweep] part")
+    sweep = _parse_sweep_gate(data["sweep"], where) if "sweep" in data else None
     options = data.get("gate", {})
     if not isinstance(options, dict) or set(options) - {"not_computable"}:
         raise InputError(f"{where}: field 'gate': expected a table with only "
@@ -206,6 +251,8 @@ def parse_gate_config(data, path=None):
         raise InputError(f"{where}: field 'gate.not_computable': expected \"fail\" or "
                          f"\"pass\", found {not_computable!r}")
     table = data.get("metrics")
+    if table is None and sweep is not None:
+        return GateConfig(path if path is None else Path(path), (), not_computable, sweep)
     if table is None:
         raise InputError(f"{where}: field 'metrics' missing; expected [metrics.NAME] tables "
                          f"with max, min, max_relative or min_relative")
@@ -244,7 +291,59 @@ def parse_gate_config(data, path=None):
     if not thresholds:
         raise InputError(f"{where}: field 'metrics': expected at least one "
                          f"[metrics.NAME] table, found none")
-    return GateConfig(path if path is None else Path(path), tuple(thresholds), not_computable)
+    return GateConfig(path if path is None else Path(path), tuple(thresholds), not_computable,
+                      sweep)
+
+
+def _parse_sweep_gate(part, where):
+    """The ``[sweep]`` part (see the module docstring)."""
+    from vsreplay.sweeps.summary import HEADLINE
+
+    if not isinstance(part, dict) or set(part) - {"metrics", "not_worse", "trackers"}:
+        extra = sorted(set(part) - {"metrics", "not_worse", "trackers"}) \
+            if isinstance(part, dict) else [_type(part)]
+        raise InputError(f"{where}: field 'sweep': unknown key {extra[0]!r}; expected "
+                         f"metrics, not_worse and trackers")
+    trackers = part.get("trackers")
+    if trackers is not None and (not isinstance(trackers, list) or not all(
+            isinstance(t, str) for t in trackers)):
+        raise InputError(f"{where}: field 'sweep.trackers': expected a list of tracker "
+                         f"names, found {trackers!r}")
+    thresholds = []
+    for metric, spec in (part.get("metrics") or {}).items():
+        f = f"sweep.metrics.{_key(metric)}"
+        if metric not in HEADLINE:
+            raise InputError(f"{where}: field '{f}': a sweep gates the statistics of "
+                             f"{', '.join(HEADLINE)}; found {metric!r}")
+        if not isinstance(spec, dict) or not spec:
+            raise InputError(f"{where}: field '{f}': expected a table of {', '.join(SWEEP_KINDS)}")
+        for kind, limit in spec.items():
+            if kind not in SWEEP_KINDS:
+                raise InputError(f"{where}: field '{f}.{_key(kind)}': unknown key {kind!r}; "
+                                 f"expected one of {', '.join(SWEEP_KINDS)}")
+            if not _is_number(limit) or not math.isfinite(limit):
+                raise InputError(f"{where}: field '{f}.{_key(kind)}': expected a finite "
+                                 f"number, found {_type(limit)} {limit!r}")
+            thresholds.append(Threshold(metric, kind, float(limit)))
+    nw = []
+    for i, entry in enumerate(part.get("not_worse") or []):
+        f = f"sweep.not_worse.{i}"
+        if not isinstance(entry, dict) or set(entry) != {"a", "b", "metric", "margin"}:
+            raise InputError(f"{where}: field '{f}': expected a, b, metric and margin, found "
+                             f"{sorted(entry) if isinstance(entry, dict) else _type(entry)}")
+        if entry["metric"] not in HEADLINE:
+            raise InputError(f"{where}: field '{f}.metric': expected one of "
+                             f"{', '.join(HEADLINE)}, found {entry['metric']!r}")
+        m = entry["margin"]
+        if not _is_number(m) or not math.isfinite(m) or m < 0:
+            raise InputError(f"{where}: field '{f}.margin': expected a number >= 0, found "
+                             f"{m!r}")
+        nw.append(NotWorse(str(entry["a"]), str(entry["b"]), entry["metric"], float(m)))
+    if not thresholds and not nw:
+        raise InputError(f"{where}: field 'sweep': expected [sweep.metrics.NAME] tables or "
+                         f"[[sweep.not_worse]] entries, found none")
+    return SweepGate(tuple(thresholds), tuple(nw),
+                     None if trackers is None else tuple(trackers))
 
 
 def _key(k):
@@ -406,10 +505,18 @@ def run_gate(run_dir, config, baseline_dir=None, any_baseline=False):
     if len(bases) not in (0, 1, len(runs)):
         raise InputError(f"--baseline: expected one baseline run folder or one per run "
                          f"({len(runs)}), found {len(bases)}")
+    from vsreplay.sweeps.run import is_sweep
+
     loaded_bases = [(read_run(Path(b))[0], Path(b)) for b in bases]
     checks = []
     for i, rd in enumerate(runs):
         path = Path(rd)
+        if is_sweep(path):
+            checks += _sweep_checks(path, config)
+            continue
+        if not config.thresholds:
+            raise InputError(f"{config.path or 'gate configuration'}: no [metrics.NAME] "
+                             f"thresholds for the run folder {path} (only a [sweep] part)")
         run, _ = read_run(path)
         if not isinstance(run, dict):
             raise InputError(f"{path / 'run.json'}: expected a JSON object, found "
@@ -428,6 +535,62 @@ def run_gate(run_dir, config, baseline_dir=None, any_baseline=False):
                 c = replace(c, passed=True)
             checks.append(c)
     return GateResult(tuple(checks), config.path, tuple(str(r) for r in runs))
+
+
+def _sweep_checks(path, config):
+    """The ``[sweep]`` checks of a sweep folder."""
+    from vsreplay.sweeps import stats
+    from vsreplay.sweeps.run import read_sweep
+    from vsreplay.sweeps.summary import HEADLINE, SEED, _paired
+
+    if config.sweep is None:
+        raise InputError(f"{config.path or 'gate configuration'}: no [sweep] part for the "
+                         f"sweep folder {path}")
+    doc, res = read_sweep(path)
+    name = str(doc.get("name", "?"))
+    trackers = list(doc.get("spec", {}).get("trackers", []))
+    wanted = config.sweep.trackers or tuple(trackers)
+    unknown = [t for t in wanted if t not in trackers]
+    if unknown:
+        raise InputError(f"{config.path}: field 'sweep.trackers': {unknown[0]!r} is not a "
+                         f"tracker of the sweep {path} ({', '.join(trackers)})")
+    rows = {(r["tracker"], r["metric"]): r for r in doc["statistics"]["metrics"]}
+    out = []
+    for t in wanted:
+        for th in config.sweep.thresholds:
+            op, stat = SWEEP_KINDS[th.kind]
+            value = rows.get((t, th.metric), {}).get(stat)
+            common = {"metric": th.metric, "kind": th.kind, "limit": th.limit,
+                      "threshold": th.limit, "unit": KNOWN.get(th.metric, ""),
+                      "run": str(path), "tracker": t, "dataset": name}
+            what = {"mean": "mean", "high": "upper 95 % bound", "low": "lower 95 % bound"}[stat]
+            if value is None:
+                out.append(Check(**common, value=None, passed=config.not_computable == "pass",
+                                 message=f"{th.metric} {what} not computable (fewer "
+                                         f"than 2 sequences?)", computable=False))
+                continue
+            passed = value <= th.limit if op == "<=" else value >= th.limit
+            shown = _SHOWN[op][0 if passed else 1]
+            out.append(Check(**common, value=value, passed=passed,
+                             message=f"{th.metric} {what} over sequences = "
+                                     f"{_num(value)} {shown} {_num(th.limit)} ({th.kind})"))
+    for nw in config.sweep.not_worse:
+        for t in (nw.a, nw.b):
+            if t not in trackers:
+                raise InputError(f"{config.path}: field 'sweep.not_worse': {t!r} is not a "
+                                 f"tracker of the sweep {path} ({', '.join(trackers)})")
+        a, b = _paired(res, nw.a, nw.b, nw.metric)
+        r = stats.not_worse(a, b, nw.margin, HEADLINE[nw.metric],
+                            rng=np.random.default_rng(SEED))
+        common = {"metric": nw.metric, "kind": "not_worse", "limit": nw.margin,
+                  "threshold": nw.margin, "unit": KNOWN.get(nw.metric, ""), "run": str(path),
+                  "tracker": f"{nw.a} vs {nw.b}", "dataset": name}
+        msg = (f"{nw.a} not worse than {nw.b} on {nw.metric} by more than {_num(nw.margin)}: "
+               f"{r['rule']}; bound {_num(r['bound']) if r['bound'] is not None else 'none'} "
+               f"over {r['n']} paired sequences")
+        out.append(Check(**common, value=r["bound"], passed=r["passed"], message=msg,
+                         computable=r["bound"] is not None))
+    return out
 
 
 # --------------------------------------------------------------------------- output

@@ -699,10 +699,21 @@ def _config_rows(cfg):
 
 def build_report(run_dirs, title=None, report_dir=None):
     """The report's HTML text (see :func:`write_report`); links are relative to
-    ``report_dir`` (default: the working folder)."""
+    ``report_dir`` (default: the working folder). Sweep folders among ``run_dirs`` get a
+    sweep section each (alone: a sweep report)."""
+    from vsreplay.sweeps.run import is_sweep
+
     if isinstance(run_dirs, str | os.PathLike):
         run_dirs = [run_dirs]
     run_dirs = list(run_dirs)
+    sweeps = [_sweep_section(p, i) for i, p in enumerate(x for x in run_dirs if is_sweep(x))]
+    run_dirs = [p for p in run_dirs if not is_sweep(p)]
+    if sweeps and not run_dirs:
+        return _environment().get_template("sweep.html.j2").render(
+            title=title or "vsreplay sweep report: " + ", ".join(s["name"] for s in sweeps),
+            generated=_now(), svg=Markup, sweeps=sweeps)
+    sweep_html = "".join(_environment().get_template("sweep_section.html.j2").render(
+        svg=Markup, s=s) for s in sweeps)
     if not run_dirs:
         raise InputError("report: no run folder given; expected one or more run folders "
                          "written by score_dataset")
@@ -714,7 +725,8 @@ def build_report(run_dirs, title=None, report_dir=None):
     if not run_dirs:
         return _environment().get_template("servo.html.j2").render(
             title=title or f"vsreplay servo report: {len(servo['runs'])} run" + (
-                "s" if len(servo["runs"]) != 1 else ""), generated=_now(), svg=Markup, **servo)
+                "s" if len(servo["runs"]) != 1 else ""), generated=_now(), svg=Markup,
+            sweep_sections=sweep_html, **servo)
     runs = [_load_run(p) for p in run_dirs]
     datasets, order, colors = _group(runs)
     versions = sorted({str(r.run.get("metric_spec_version")) for r in runs})
@@ -746,11 +758,19 @@ def build_report(run_dirs, title=None, report_dir=None):
         truth_visible=_TRUTH_VISIBLE, truth_hidden=_TRUTH_HIDDEN,
         precision_max=_PRECISION_MAX_PX, svg=Markup,
         servo_section=None if servo is None else _environment().get_template(
-            "servo_section.html.j2").render(svg=Markup, **servo))
+            "servo_section.html.j2").render(svg=Markup, **servo),
+        sweep_sections=sweep_html)
 
 
 def _now():
     return _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
+
+
+def _sweep_section(path, i):
+    from vsreplay.reports.sweep import sweep_context
+    from vsreplay.sweeps.run import read_sweep
+
+    return sweep_context(read_sweep(path)[0], prefix=f"sw{i}")
 
 
 def _servo_section(paths, report_dir=None):

@@ -183,7 +183,8 @@ def run_spec(spec, base_dir=".", frames_dir=None, progress=None):
             "desired_cam2world": scene.desired_cam2world.tolist(),
             "frames": "frames" if frames_dir is not None and source.name.startswith(
                 "rendered") else None,
-            "error_model": source.model.to_json() if hasattr(source, "model") else None,
+            "error_model": source.model.to_json()
+            if hasattr(getattr(source, "model", None), "to_json") else None,
             "joint_names": None if robot is None else list(robot.joint_names),
             "joint_limits": None if robot is None else {
                 "q_min": robot.q_min.tolist(), "q_max": robot.q_max.tolist(),

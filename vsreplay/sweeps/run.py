@@ -52,6 +52,9 @@ def plan_sweep(spec, base_dir):
         An axis path or value the spec does not accept, an empty plan, an unknown tracker.
     """
     from vsreplay.replay.scoring import make_tracker_factory
+    from vsreplay.servo.runs import prepare
+    from vsreplay.servo.spec import parse_servo_spec
+    from vsreplay.sweeps.spec import servo_spec_data
 
     for t in spec.trackers:
         make_tracker_factory(t)
@@ -61,11 +64,18 @@ def plan_sweep(spec, base_dir):
         synth, path = sequence_spec(spec, base_dir, values, seed)
         data = synth.resolved()
         rkey = units.render_key(data, info)
+        servo = []
+        for law in spec.laws:
+            sdata = servo_spec_data(spec, path, values, seed, law)
+            sspec = parse_servo_spec(sdata, f"sweep '{spec.name}', law {law}")
+            prepare(sspec, path.parent)  # a law that does not fit, a robot out of reach
+            servo.append({"law": law, "spec": sspec.resolved(),
+                          "key": units.unit_key("servo", sspec.resolved(), info)})
         jobs.append({"spec": data, "base_dir": str(path.parent), "render_key": rkey,
                      "score_keys": {t: units.score_key(rkey, t, spec.fail_px, info)
                                     for t in spec.trackers},
                      "trackers": list(spec.trackers), "labels": labels, "seed": int(seed),
-                     "fail_px": spec.fail_px, "frames": synth.frames,
+                     "fail_px": spec.fail_px, "frames": synth.frames, "servo": servo,
                      "pixels": synth.camera.width * synth.camera.height})
     keys = [j["render_key"] for j in jobs]
     if len(set(keys)) != len(keys):
@@ -76,11 +86,13 @@ def plan_sweep(spec, base_dir):
 
 def estimate(jobs):
     """The dry run's figures: sequences, units, frames, estimated CPU seconds."""
-    frames = sum(j["frames"] for j in jobs)
-    render_s = sum(j["frames"] * j["pixels"] / 1e6 * RENDER_MS_PER_MPIX for j in jobs) / 1e3
+    rendered = [j for j in jobs if j["trackers"]]
+    frames = sum(j["frames"] for j in rendered)
+    render_s = sum(j["frames"] * j["pixels"] / 1e6 * RENDER_MS_PER_MPIX for j in rendered) / 1e3
     track_s = sum(j["frames"] * TRACK_MS.get(t, 10.0) for j in jobs for t in j["trackers"]) / 1e3
-    return {"sequences": len(jobs), "render_units": len(jobs),
-            "score_units": sum(len(j["trackers"]) for j in jobs), "frames": frames,
+    return {"sequences": len(jobs), "render_units": len(jobs) if jobs[0]["trackers"] else 0,
+            "score_units": sum(len(j["trackers"]) for j in jobs),
+            "servo_units": sum(len(j["servo"]) for j in jobs), "frames": frames,
             "estimated_render_s": render_s, "estimated_track_s": track_s}
 
 
@@ -113,11 +125,13 @@ def _local(jobs, root, workers, done):
     from concurrent.futures.process import BrokenProcessPool
 
     pending, attempts = list(jobs), 0
+    ctx = mp.get_context("spawn")
     while pending and attempts < 2:
         attempts += 1
         failed = []
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
-                                 initializer=units.prepare_worker) as pool:
+        counter = ctx.Value("i", 0)
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=units.prepare_worker,
+                                 initargs=(counter,)) as pool:
             futs = {pool.submit(units.run_sequence, j, str(root)): j for j in pending}
             for fut in as_completed(futs):
                 try:
@@ -126,8 +140,7 @@ def _local(jobs, root, workers, done):
                     failed.append(futs[fut])
         pending = failed
     for job in pending:
-        done(job, [units._row(job, t, "failed", message="worker died twice") for t in
-                   job["trackers"]])
+        done(job, units.failed_rows(job, "worker died twice"))
 
 
 def connect(address, timeout_s=SCHEDULER_TIMEOUT_S):
@@ -154,8 +167,7 @@ def _dask(jobs, root, client, done):
         try:
             done(job, fut.result())
         except Exception as e:  # a worker lost twice, or an error outside the unit
-            done(job, [units._row(job, t, "failed", message=f"{type(e).__name__}: "
-                                  f"{str(e)[:200]}") for t in job["trackers"]])
+            done(job, units.failed_rows(job, f"{type(e).__name__}: {str(e)[:200]}"))
 
 
 # --------------------------------------------------------------------------- the sweep
@@ -216,36 +228,51 @@ def run_sweep(spec, base_dir, out_dir, *, workers=1, scheduler=None, progress=No
 RESULT_COLUMNS = ("sequence", "seed", "tracker")
 
 
-def results_frame(rows):
-    """The results table (sorted by sequence and tracker; no status or timing columns)."""
+def results_frame(rows, by="tracker"):
+    """A results table (sorted by sequence and ``by``; no status or timing columns)."""
     df = pd.DataFrame(rows)
-    drop = ["status", "message", "seconds"]
+    drop = ["status", "message", "seconds", "unit"]
     df = df.drop(columns=[c for c in drop if c in df.columns])
-    return df.sort_values(["sequence", "tracker"], kind="stable").reset_index(drop=True)
+    if df.empty:
+        return df
+    return df.sort_values(["sequence", by], kind="stable").reset_index(drop=True)
+
+
+def _write_parquet(df, path):
+    tmp = path.parent / f".{path.name}.partial-{os.getpid()}"
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
 
 
 def write_results(out, spec, jobs, rows, seconds, executor):
-    """results.parquet, units.parquet and sweep.json of a finished sweep."""
-    from vsreplay.sweeps.summary import sweep_statistics
+    """results.parquet (servo_results.parquet), units.parquet and sweep.json."""
+    from vsreplay.sweeps.summary import servo_statistics, sweep_statistics
 
+    score = [r for r in rows if r["unit"] == "score"]
+    servo = [r for r in rows if r["unit"] == "servo"]
+    res = results_frame(score) if score else pd.DataFrame(
+        columns=["sequence", "seed", "tracker"])
+    _write_parquet(res, out / "results.parquet")
+    if servo:
+        _write_parquet(results_frame(servo, by="law"), out / "servo_results.parquet")
     df = pd.DataFrame(rows)
-    res = results_frame(rows)
-    tmp = out / f".results.parquet.partial-{os.getpid()}"
-    res.to_parquet(tmp, index=False)
-    os.replace(tmp, out / "results.parquet")
-    status = df[["sequence", "tracker", "status", "message", "seconds"]].sort_values(
-        ["sequence", "tracker"], kind="stable")
-    tmp = out / f".units.parquet.partial-{os.getpid()}"
-    status.to_parquet(tmp, index=False)
-    os.replace(tmp, out / "units.parquet")
+    names = df["tracker"] if "tracker" in df.columns else pd.Series([None] * len(df))
+    laws = df["law"] if "law" in df.columns else pd.Series([None] * len(df))
+    df["name"] = names.where(df["unit"] == "score", laws)
+    status = df[["sequence", "unit", "name", "status", "message", "seconds"]].sort_values(
+        ["sequence", "unit", "name"], kind="stable")
+    _write_parquet(status, out / "units.parquet")
     counts = {k: int(v) for k, v in df["status"].value_counts().sort_index().items()}
     doc = {"kind": "sweep", "name": spec.name, "spec": spec.resolved(),
            "versions": units.versions(), "plan": estimate(jobs), "executor": executor,
            "wall_time_s": seconds, "counts": counts,
-           "failures": [{"sequence": r["sequence"], "tracker": r["tracker"],
+           "failures": [{"sequence": r["sequence"], "unit": r["unit"],
+                         "tracker": r.get("tracker") or r.get("law"),
                          "message": r["message"]} for r in rows if r["status"] == "failed"],
            "axes": [a.label for a in spec.axes],
-           "statistics": sweep_statistics(res, spec)}
+           "statistics": sweep_statistics(res, spec) if score else None,
+           "servo_statistics": servo_statistics(results_frame(servo, by="law"), spec)
+           if servo else None}
     write_file_atomic(out / "sweep.json", json_text(doc), what="sweep.json")
     return doc
 

@@ -7,6 +7,8 @@
     set = ["frames=40"]                   # overrides of every sequence
     seeds = [1, 2, 3]
     trackers = ["seed", "ecc", "klt"]
+    laws = ["hybrid", "2half-d"]          # servo trials on every sequence (optional)
+    servo = { source = "truth" }          # their source, robot and --set overrides
 
     [[axes]]
     name = "clutter"                      # default: the path
@@ -21,7 +23,9 @@
 
 The plan is the product of the axes' values and the seeds (or only the combinations
 listed in ``subset``, as ``{axis name = label}`` tables); every combination is one
-rendered sequence, scored by every tracker. A combination's synth spec is the base
+rendered sequence, scored by every tracker, and one servo trial per law (the servo
+scenario of that combination's synth spec, from its trajectory's first pose to the
+desired one). A combination's synth spec is the base
 scenario with ``set``, the axes' values and ``seed`` applied, validated like any spec: an
 axis path the spec does not have is an error before any work.
 """
@@ -89,6 +93,15 @@ class Axis(_Model):
         return list(range(len(vals)))
 
 
+class ServoPart(_Model):
+    """The servo trials of a sweep: every law of ``laws`` on every sequence, from the
+    scenario's trajectory's first pose to its desired one."""
+
+    source: str = "truth"
+    robot: str = "free"
+    set: tuple[str, ...] = ()
+
+
 class SweepSpec(_Model):
     """A sweep (see the module docstring)."""
 
@@ -99,7 +112,9 @@ class SweepSpec(_Model):
     axes: tuple[Axis, ...] = ()
     seeds: Annotated[tuple[Annotated[int, Field(ge=0, le=2**63 - 1)], ...],
                      Field(min_length=1)] = (0,)
-    trackers: Annotated[tuple[str, ...], Field(min_length=1)] = ("seed",)
+    trackers: tuple[str, ...] = ("seed",)
+    laws: tuple[str, ...] = ()
+    servo: ServoPart = ServoPart()
     subset: tuple[dict[str, float | str], ...] | None = None
     fail_px: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 10.0
 
@@ -110,6 +125,10 @@ class SweepSpec(_Model):
             raise ValueError(f"two axes share a name: {labels}")
         if len(set(self.trackers)) != len(self.trackers):
             raise ValueError(f"'trackers' lists a tracker twice: {self.trackers}")
+        if len(set(self.laws)) != len(self.laws):
+            raise ValueError(f"'laws' lists a law twice: {self.laws}")
+        if not self.trackers and not self.laws:
+            raise ValueError("nothing to run: give 'trackers', 'laws' or both")
         return self
 
     def resolved(self):
@@ -192,3 +211,27 @@ def sequence_spec(spec, base_dir, values, seed):
         [*spec.set, *(f"{k}={v!r}" for k, v in values.items()), f"seed={seed}"]) + ")"
     return parse_spec(data, source=where), path
 
+
+
+def toml_value(value):
+    """``value`` as a TOML literal for a ``--set`` override (numbers, booleans, strings,
+    arrays and tables)."""
+    import json
+
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    return json.dumps(value)
+
+
+def servo_spec_data(spec, scenario_path, values, seed, law):
+    """The servo spec (as data) of one combination's trial of ``law``."""
+    from vsreplay.synth.spec import apply_overrides, parse_override
+
+    data = {"name": f"{spec.name}-{law}", "scenario": str(scenario_path),
+            "scenario_set": [*spec.set, *(f"{k}={toml_value(v)}" for k, v in values.items()),
+                             f"seed={int(seed)}"],
+            "law": law, "source": spec.servo.source, "robot": spec.servo.robot,
+            "seed": int(seed)}
+    return apply_overrides(data, [parse_override(o) for o in spec.servo.set])

@@ -53,6 +53,8 @@ def sweep_statistics(res, spec):
     mean contour error per tracker).
     """
     ok = res[res["frames"].notna()] if "frames" in res.columns else res
+    if ok.empty:
+        return None
     axes = [f"axis:{a.label}" for a in spec.axes]
     out = {"level": 0.95, "method": "BCa bootstrap over sequences (scipy.stats.bootstrap); "
            "paired: Wilcoxon signed-rank (scipy.stats.wilcoxon), rank-biserial effect size",
@@ -98,3 +100,25 @@ def _grid(df, tracker, x, y):
     table = stats.heatmap_table(df, "contour_error_mean_px", x, y, tracker)
     return {"x": _clean(list(table.columns)), "y": _clean(list(table.index)),
             "values": _clean(table.to_numpy(dtype=float).tolist())}
+
+
+#: The servo trials' metrics summarised, and whether lower is better.
+SERVO_HEADLINE = {"converged": "higher", "final_position_error_mm": "lower",
+                  "final_orientation_error_deg": "lower", "path_length_ratio": "lower"}
+
+
+def servo_statistics(res, spec):
+    """Per law (and per law and axis value): the convergence rate and the means of the
+    final errors and the path ratio, with 95 % bootstrap intervals over sequences."""
+    axes = [f"axis:{a.label}" for a in spec.axes]
+    out = {"level": 0.95, "metrics": [], "by_axis": {}}
+    for metric in SERVO_HEADLINE:
+        if metric not in res.columns:
+            continue
+        g = stats.group_summary(res, metric, ["law"], rng=_rng())
+        out["metrics"] += [dict(r, metric=metric) for r in _records(g)]
+        for ax in axes:
+            ga = stats.group_summary(res, metric, ["law", ax], rng=_rng())
+            out["by_axis"].setdefault(ax, []).extend(dict(r, metric=metric)
+                                                     for r in _records(ga))
+    return _clean(out)

@@ -2,7 +2,9 @@
 
 A **render unit** is a resolved synth spec (with its seed): its dataset goes to
 ``UNITS/datasets/<key>``. A **score unit** is a render unit's key, a tracker and the
-failure threshold: its run folder goes to ``UNITS/runs/<key>``. A key is the first 20 hex
+failure threshold: its run folder goes to ``UNITS/runs/<key>``. A **servo unit** is a
+resolved servo spec (the sequence's scenario overrides, a law, a source): its servo run
+goes to ``UNITS/servo/<key>``. A key is the first 20 hex
 digits of the sha256 of the canonical JSON of the unit's inputs and of what decides the
 output's bytes (the vsreplay version, the dataset format and metric spec versions, the
 versions of the packages that render). A unit whose folder exists and holds a valid
@@ -22,6 +24,11 @@ import json
 import os
 import time
 from pathlib import Path
+
+#: Metrics of a servo trial copied into the sweep's servo result rows.
+SERVO_METRICS = ("converged", "steps", "final_position_error_mm", "final_orientation_error_deg",
+                 "path_length_ratio", "max_path_deviation_mm", "min_border_margin_px",
+                 "peak_linear_speed_mm_s", "tracking_error_median_px")
 
 #: Metrics of a score run copied into the sweep's result rows (run.json summary names).
 METRICS = ("contour_error_mean_px", "contour_error_median_px", "corner_rms_mean_px",
@@ -117,7 +124,8 @@ def _score(job, dataset, tracker, root):
 
 
 def _row(job, tracker, status, run=None, message="", seconds=0.0):
-    row = {"sequence": job["render_key"], "seed": job["seed"], "tracker": tracker,
+    row = {"unit": "score", "sequence": job["render_key"], "seed": job["seed"],
+           "tracker": tracker,
            **{f"axis:{k}": v for k, v in job["labels"].items()},
            "status": status, "message": message, "seconds": seconds,
            "run": None if run is None else job["score_keys"][tracker]}
@@ -128,10 +136,58 @@ def _row(job, tracker, status, run=None, message="", seconds=0.0):
     return row
 
 
-def prepare_worker():
+def _servo_row(job, trial, status, run=None, message="", seconds=0.0):
+    row = {"unit": "servo", "sequence": job["render_key"], "seed": job["seed"],
+           "law": trial["law"], **{f"axis:{k}": v for k, v in job["labels"].items()},
+           "status": status, "message": message, "seconds": seconds,
+           "run": None if run is None else trial["key"]}
+    summary = {} if run is None else run.get("summary", {})
+    for m in SERVO_METRICS:
+        v = summary.get(m, {}).get("value")
+        row[m] = float(v) if isinstance(v, int | float) else None
+    row["stop_reason"] = None if run is None else run.get("stop_reason")
+    return row
+
+
+def failed_rows(job, message):
+    """Every row of a job that could not run at all."""
+    return [*(_row(job, t, "failed", message=message) for t in job["trackers"]),
+            *(_servo_row(job, s, "failed", message=message) for s in job.get("servo", []))]
+
+
+def _servo(job, trial, root):
+    """A servo trial's run (reused when its folder holds the run of the same spec)."""
+    from vsreplay.errors import VsreplayError
+    from vsreplay.servo.runs import is_servo_run, read_servo_run, run_to_folder
+    from vsreplay.servo.spec import parse_servo_spec
+
+    path = Path(root) / "servo" / trial["key"]
+    if is_servo_run(path):
+        try:
+            run, _ = read_servo_run(path)
+            if run.get("spec") == trial["spec"]:
+                return run, "reused", 0.0
+        except VsreplayError:
+            pass
+    t0 = time.perf_counter()
+    spec = parse_servo_spec(trial["spec"], f"servo trial {trial['key']}")
+    _, _, run = run_to_folder(spec, job["base_dir"], path, replace=path.exists())
+    return run, "computed", time.perf_counter() - t0
+
+
+def prepare_worker(counter=None):
     """Per-process settings of a sweep worker: the software rasteriser on one thread (the
-    workers, not llvmpipe, use the cores), and OpenCV on one thread too."""
+    workers, not llvmpipe, use the cores), OpenCV on one thread too, and with ``counter``
+    (a shared ``multiprocessing.Value`` of the local pool) the process pinned to one core,
+    round robin: a worker is one core, its generation's threads (planning, rendering, PNG
+    encoding) share it instead of taking a core from the other workers."""
     os.environ["LP_NUM_THREADS"] = os.environ.get("VSREPLAY_WORKER_LP_THREADS", "1")
+    if counter is not None and hasattr(os, "sched_setaffinity"):
+        cores = sorted(os.sched_getaffinity(0))
+        with counter.get_lock():
+            i = counter.value
+            counter.value += 1
+        os.sched_setaffinity(0, {cores[i % len(cores)]})
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     try:
         import cv2
@@ -156,23 +212,34 @@ def run_sequence(job, root):
     Returns
     -------
     list of dict
-        One row per tracker: the sequence, seed, tracker, the axes' labels (``axis:NAME``),
-        ``status`` ("computed", "reused" or "failed"), ``message``, ``seconds`` (wall time
-        of the unit, not part of the compared results) and the metrics of :data:`METRICS`.
+        One row per tracker (``unit`` "score") and per servo law (``unit`` "servo"): the
+        sequence, seed, tracker or law, the axes' labels (``axis:NAME``), ``status``
+        ("computed", "reused" or "failed"), ``message``, ``seconds`` (wall time of the
+        unit, not part of the compared results) and the metrics of :data:`METRICS` or
+        :data:`SERVO_METRICS`.
     """
     from vsreplay.errors import VsreplayError
 
     prepare_worker()
-    try:
-        dataset, _, render_s = _render(job, root)
-    except (VsreplayError, OSError, RuntimeError, ValueError) as e:
-        msg = f"render: {str(e).splitlines()[0][:300]}"
-        return [_row(job, t, "failed", message=msg) for t in job["trackers"]]
+    errors = (VsreplayError, OSError, RuntimeError, ValueError)
     rows = []
-    for tracker in job["trackers"]:
+    if job["trackers"]:
         try:
-            run, status, s = _score(job, dataset, tracker, root)
-            rows.append(_row(job, tracker, status, run, seconds=s + render_s))
-        except (VsreplayError, OSError, RuntimeError, ValueError) as e:
-            rows.append(_row(job, tracker, "failed", message=f"score: {str(e)[:300]}"))
+            dataset, _, render_s = _render(job, root)
+        except errors as e:
+            msg = f"render: {str(e).splitlines()[0][:300]}"
+            rows += [_row(job, t, "failed", message=msg) for t in job["trackers"]]
+        else:
+            for tracker in job["trackers"]:
+                try:
+                    run, status, s = _score(job, dataset, tracker, root)
+                    rows.append(_row(job, tracker, status, run, seconds=s + render_s))
+                except errors as e:
+                    rows.append(_row(job, tracker, "failed", message=f"score: {str(e)[:300]}"))
+    for trial in job.get("servo", []):
+        try:
+            run, status, s = _servo(job, trial, root)
+            rows.append(_servo_row(job, trial, status, run, seconds=s))
+        except errors as e:
+            rows.append(_servo_row(job, trial, "failed", message=f"servo: {str(e)[:300]}"))
     return rows
