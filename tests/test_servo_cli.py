@@ -115,3 +115,16 @@ def test_servo_runs_in_the_report_and_the_gate(tmp_path, capsys):
     assert main(["gate", str(out), "--config", str(cfg)]) == 0
     cfg.write_text("[metrics.min_border_margin_px]\nmin = 1000.0\n")
     assert main(["gate", str(out), "--config", str(cfg)]) == 1
+
+
+def test_a_noise_source_run_writes_its_folder(tmp_path, capsys):
+    # regression: run.json's error_model took the noise model for a replay error model
+    out = tmp_path / "runs"
+    assert main(["servo", "table1-ibvs", "--source", "noise:cervera", "--steps", "20",
+                 "--out", str(out)]) == 0
+    run = json.loads((out / "table1-ibvs" / "run.json").read_text())
+    assert run["source"] == "noise:cervera" and run["error_model"] is None
+    steps = pd.read_parquet(out / "table1-ibvs" / "steps.parquet")
+    s = steps[[c for c in steps.columns if c[:1] == "s" and c[1:].isdigit()]].to_numpy()
+    s_true = steps[[c for c in steps.columns if c.startswith("s_true")]].to_numpy()
+    assert s.shape == s_true.shape and np.any(s != s_true)  # the noise, beside the truth
