@@ -266,3 +266,26 @@ def test_servo_trials_as_units_of_a_sweep(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
     assert set(pd.read_parquet(out / "units.parquet")["status"]) == {"reused"}
     assert "4 reused" in capsys.readouterr().out
+
+
+def test_a_failing_unit_is_recorded_and_the_sweep_goes_on(tmp_path, capsys):
+    # looking away from the target: that sequence's rendering fails (the target is behind
+    # the camera), the other is rendered and scored
+    path = tmp_path / "fail.toml"
+    path.write_text(_toml({
+        "name": "fail", "scenario": "book-clean", "seeds": [1], "trackers": ["seed"],
+        "set": ["frames=4", "camera.width=160", "camera.height=120", "camera.fx=150.0",
+                "camera.fy=150.0"],
+        "axes": [{"name": "look", "path": "trajectory.initial.look_at_m",
+                  "values": [[0.01, 0.0, 0.0], [0.09, -0.06, -1.0]], "labels": ["at", "away"]}]}))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "1 computed, 0 reused, 1 failed units" in text and "render:" in text
+    doc, res = read_sweep(out)
+    assert doc["counts"] == {"computed": 1, "failed": 1}
+    (failure,) = doc["failures"]
+    assert "behind the camera" in failure["message"]
+    assert res.set_index("axis:look").loc["at", "frames"] == 4
+    assert pd.isna(res.set_index("axis:look").loc["away", "frames"])
+    assert len(list((out / "units" / "datasets").iterdir())) == 1  # the good one only
