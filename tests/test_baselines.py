@@ -372,3 +372,69 @@ def test_module_leaves_opencv_rng_alone():
     for name in NAMES:
         _run(make_baseline(name), frames, quad)
     np.testing.assert_array_equal(cv2.randu(np.zeros(4), 0, 1), expected)
+
+
+def _plain_disc(shift=0, noise=2.0):
+    """A plain white ellipse on a flat gray background with a little noise: no texture
+    inside the contour (what KLT, ORB and SIFT need)."""
+    rng = np.random.default_rng(shift)
+    img = np.full((288, 384), 60, np.uint8)
+    cv2.ellipse(img, (190 + shift, 140), (60, 40), 10, 0, 360, 235, -1, cv2.LINE_AA)
+    return np.clip(img + rng.normal(0, noise, img.shape), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("name", ["orb", "sift"])
+def test_a_textureless_target_is_lost_with_a_step_time_not_an_error(name):
+    a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    contour = np.column_stack([190 + 55 * np.cos(a), 140 + 35 * np.sin(a)])
+    tracker = make_baseline(name)
+    tracker.init(_plain_disc(), contour)  # does not raise: nothing to track is "lost"
+    for k in range(1, 4):
+        step = tracker.track(_plain_disc(k))
+        assert step.status == LOST
+        np.testing.assert_array_equal(step.homography, np.eye(3))  # the last estimate
+        assert step.timings_ms and all(v >= 0 for v in step.timings_ms.values())
+
+
+def test_klt_on_a_textureless_target_starts_and_times_every_step():
+    # goodFeaturesToTrack's quality level is relative to the strongest corner: with sensor
+    # noise it picks noise corners on a plain disc (and KLT then follows them, reporting
+    # "tracking"); without noise there is no corner at all inside the contour, and KLT
+    # must still start and time every step
+    a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    contour = np.column_stack([190 + 50 * np.cos(a), 140 + 30 * np.sin(a)])
+    tracker = make_baseline("klt")
+    tracker.init(_plain_disc(noise=0.0), contour)
+    assert tracker.n_points == 0
+    step = tracker.track(_plain_disc(1, noise=0.0))
+    assert step.status == LOST and set(step.timings_ms) == {"flow", "ransac", "redetect"}
+
+
+def test_score_images_of_a_textureless_target_scores_every_tracker(tmp_path, capsys):
+    import json
+
+    from vsreplay.cli import main
+
+    rec = tmp_path / "plain"
+    (rec / "frames").mkdir(parents=True)
+    for k in range(12):
+        cv2.imwrite(str(rec / "frames" / f"{k:06d}.png"), _plain_disc(k))
+    a = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    init = tmp_path / "init.txt"
+    np.savetxt(init, np.column_stack([190 + 60 * np.cos(a), 140 + 40 * np.sin(a)]))
+    out = tmp_path / "runs"
+    argv = ["score", "--images", str(rec), "--init", str(init), "--out", str(out)]
+    for name in ("seed", "klt", "sift", "orb", "ecc"):
+        argv += ["--tracker", name]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    rows = {line.split()[0]: line.split() for line in text.splitlines()
+            if line.split()[:1] and line.split()[0] in ("seed", "klt", "sift", "orb", "ecc")}
+    assert set(rows) == {"seed", "klt", "sift", "orb", "ecc"}
+    assert rows["sift"][1:4] == ["12", "11", "11"]  # lost on every frame after the first
+    assert all(r[4] != "—" for r in rows.values())  # every tracker timed its steps
+    card = json.loads((out / "scorecard.json").read_text())
+    assert sorted(r["tracker"] for r in card["runs"]) == ["ecc", "klt", "orb", "seed", "sift"]
+    sift = next(r for r in card["runs"] if r["tracker"] == "sift")["summary"]
+    assert sift["time_median_ms"] is not None
+    assert sift["contour_error_mean_px"] is None and sift["precision_at_2px"] is None

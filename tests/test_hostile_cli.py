@@ -135,8 +135,9 @@ def test_synth_list_without_a_catalogue(monkeypatch, tmp_path, capsys):
     assert "the scenario catalogue is missing" in capsys.readouterr().err
 
 
-def test_a_tracker_that_cannot_start_is_a_failure_not_a_crash(hostile, capsys):
-    # KLT finds no corners on a blank recording: it raises in init; that is its result
+def test_a_tracker_with_nothing_to_track_is_lost_not_a_crash(hostile, capsys):
+    # KLT finds no corners on a blank recording: it starts, and is lost on every frame,
+    # each step timed
     blank = hostile / "blank" / "frames"
     blank.mkdir(parents=True)
     for i in range(3):
@@ -144,11 +145,24 @@ def test_a_tracker_that_cannot_start_is_a_failure_not_a_crash(hostile, capsys):
     assert main(["score", "--images", "blank", "--init", "init.txt", "--tracker", "klt",
                  "--tracker", "seed", "--out", "o"]) == 0
     df = pd.read_parquet(hostile / "o/blank/klt/frames.parquet")
-    assert df["failure"].iloc[0] and "corners" in df["error_raised"].iloc[0]
-    assert list(df["event"]) == ["init", "skip", "skip"]
+    assert list(df["event"]) == ["init", "track", "track"]
+    assert list(df["status"])[1:] == ["lost", "lost"] and df["step_ms"].iloc[1:].gt(0).all()
     run = json.loads((hostile / "o/blank/klt/run.json").read_text())
     assert run["summary"]["failures_per_100_frames"]["value"] is None  # no truth here
     assert (hostile / "o/blank/seed/run.json").is_file()  # the other tracker still ran
+    klt = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("klt"))
+    assert klt.split()[1:4] == ["3", "2", "2"]  # frames, lost, longest lost spell
+
+
+def test_a_tracker_that_cannot_start_is_a_failure_not_a_crash(hostile, capsys):
+    # ECC on a contour that covers no pixel once eroded raises in init: frame 0 fails and
+    # the recording's other frames are skipped (no truth to re-initialise from)
+    (hostile / "tiny.txt").write_text("100 100\n102 100\n101 102\n100.5 101\n")
+    assert main(["score", "--images", "imgs", "--init", "tiny.txt", "--tracker", "ecc",
+                 "--out", "o2"]) == 0
+    df = pd.read_parquet(hostile / "o2/imgs/ecc/frames.parquet")
+    assert df["failure"].iloc[0] and "covers no pixel" in df["error_raised"].iloc[0]
+    assert set(df["event"].iloc[1:]) == {"skip"}
 
 
 def test_every_tracker_has_a_step_time_on_a_recording(hostile, capsys):

@@ -459,6 +459,7 @@ def cmd_score(args):
         make_tracker_factory,
         read_init_contour,
         score_images,
+        write_scorecard,
     )
 
     trackers = args.trackers or ["seed", "ecc"]
@@ -477,11 +478,15 @@ def cmd_score(args):
         for name in trackers:
             check_run_destination(args.out / label / name, inputs, args.force)
         _say_if_compiling(trackers)
+        outs = []
         for name in trackers:
             out = args.out / label / name
             score_images(folder, contour, name, out, fps=args.fps, replace=args.force,
                          inputs=inputs)
-            print(f"run: {out}")
+            outs.append(out)
+        _print_image_runs(outs)
+        write_scorecard(args.out, outs, inputs=inputs)
+        print(f"runs: {args.out} (scorecard.json)")
         return
     if not args.datasets:
         raise InputError("score: give dataset folders, or --images DIR --init CONTOUR.txt")
@@ -588,6 +593,21 @@ def _runs_and_sweeps(paths):
     sweeps = [p for p in paths if is_sweep(p)]
     others = [p for p in paths if not is_sweep(p)]
     return (find_runs(others) if others else []), sweeps
+
+
+def _print_image_runs(outs):
+    """A recording's runs: frames, frames reported lost, the longest lost spell, the
+    median step time."""
+    from vsreplay.replay.scoring import lost_summary, read_run
+
+    print(f"{'tracker':<10}{'frames':>8}{'lost':>8}{'longest lost':>14}{'median step':>13}")
+    print(f"{'':<10}{'':>8}{'(frames)':>8}{'(frames)':>14}{'(ms)':>13}")
+    for out in outs:
+        run, df = read_run(out)
+        s = lost_summary(df)
+        step = "—" if s["median_step_ms"] is None else f"{s['median_step_ms']:.2f}"
+        print(f"{run['tracker']['name']:<10}{s['frames']:>8}{s['frames_lost']:>8}"
+              f"{s['longest_lost_spell']:>14}{step:>13}")
 
 
 def cmd_report(args):

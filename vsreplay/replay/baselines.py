@@ -363,16 +363,17 @@ class FeatureTracker:
 
     def init(self, image, contour_px, camera=None):
         """Detect the target's keypoints in ``image`` (uint8) inside ``contour_px`` (N, 2) px;
-        ``camera`` is unused. Raises ValueError when fewer than ``min_inliers`` are found."""
+        ``camera`` is unused. With fewer than ``min_inliers`` (a textureless target) it
+        starts anyway and reports "lost" at every step: nothing to match."""
         gray = to_gray(image)
         self._contour0, self._area0 = _init_contour(contour_px)
         self._H = np.eye(3)
         mask = polygon_mask(gray.shape, self._contour0)
         keypoints, self._desc0 = self._detector.detectAndCompute(gray, mask)
+        self.init_keypoints = len(keypoints)
         if self._desc0 is None or len(keypoints) < self.min_inliers:
-            raise ValueError(f"{len(keypoints)} keypoints on the target, "
-                             f"fewer than min_inliers={self.min_inliers}")
-        self._pts0 = np.array([k.pt for k in keypoints], dtype=np.float64)
+            self._desc0 = None  # too few to ever give min_inliers matches
+        self._pts0 = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2)
 
     def track(self, image):
         """Match ``image`` (uint8) against the target's keypoints; a TrackStep."""
@@ -390,7 +391,7 @@ class FeatureTracker:
 
     def _match(self, desc):
         """(init index, image index) int (M, 2) of the matches passing the ratio test."""
-        if desc is None or len(desc) < 2:
+        if desc is None or len(desc) < 2 or self._desc0 is None:
             return np.empty((0, 2), dtype=int)
         knn = self._matcher.knnMatch(self._desc0, desc, k=2)
         pairs = [(m[0].queryIdx, m[0].trainIdx) for m in knn
@@ -482,16 +483,15 @@ class KltTracker:
 
     def init(self, image, contour_px, camera=None):
         """Detect corners in ``image`` (uint8) inside ``contour_px`` (N, 2) px; ``camera`` is
-        unused. Raises ValueError when fewer than ``min_points`` are found."""
+        unused. With fewer than ``min_points`` (a textureless target) it starts anyway:
+        it reports "lost" until corners appear inside the contour (they are searched for
+        at every step while fewer than ``min_points`` are live)."""
         self._prev = to_gray(image)
         self._contour0, self._area0 = _init_contour(contour_px)
         self._H = np.eye(3)
         self._pts = self._detect(self._prev, self._contour0, np.empty((0, 2)))
         self._pts0 = self._pts.copy()
-        self._n_init = len(self._pts)
-        if self._n_init < self.min_points:
-            raise ValueError(f"{self._n_init} corners on the target, "
-                             f"fewer than min_points={self.min_points}")
+        self._n_init = max(len(self._pts), self.min_points)
 
     def _detect(self, gray, contour, avoid):
         """Corners float64 (M, 2) px inside ``contour``, away from ``avoid`` (K, 2) px."""

@@ -469,6 +469,22 @@ def score_images(folder, init_contour, tracker_name, out_dir, fps=25.0, *, repla
     return run
 
 
+def lost_summary(df):
+    """What a run without truth says of itself: frames, frames it reported lost (or
+    could not start on), the longest run of consecutive lost frames and the median step
+    time (ms; None when no step was timed)."""
+    lost = (df["status"] == "lost").to_numpy() if "status" in df.columns else \
+        np.zeros(len(df), bool)
+    longest = run = 0
+    for x in lost:
+        run = run + 1 if x else 0
+        longest = max(longest, run)
+    steps = df["step_ms"].dropna() if "step_ms" in df.columns else pd.Series([], dtype=float)
+    return {"frames": len(df), "frames_lost": int(lost.sum()),
+            "longest_lost_spell": int(longest),
+            "median_step_ms": float(steps.median()) if len(steps) else None}
+
+
 def score_external(ds, results_path, name, out_dir, *, replace=False):
     """Score an external tracker's per-frame results file (see
     :mod:`vsreplay.replay.external`) on a dataset, without re-initialisation."""
