@@ -312,7 +312,9 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
         manip = robot.manipulability(state) if robot is not None else np.nan
         meas = source.measure(true, StepState(k, k * cfg.dt_s, cam2world, v_prev))
         s, e, en = ctrl.error(meas)
-        s_true = s if exact else ctrl.error(true)[0]
+        # the true features of a measuring source are computed after the loop (below):
+        # bookkeeping, not control, kept out of the step's latency
+        s_true = s if exact else true
         event, v, hold = "", np.zeros(6), False
         if e is None and cfg.on_lost == "hold":
             hold, event = True, "lost_hold"
@@ -350,17 +352,26 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
                 np.full_like(ctrl.s_star, np.nan), en=en, q=None if robot is None else q_k,
                 img=uv, cen=centroid,
                 margin=margin, jm=jm, manip=manip, event=event,
-                s_true=s_true if s_true is not None else np.full_like(ctrl.s_star, np.nan),
+                s_true=s_true,
                 info=dict(getattr(source, "last_info", None) or {}))
         v_prev = v
         if progress is not None:
             progress(1)
         if stop:
             break
+    rec.rows["s_true"] = [_true_features(ctrl, x) for x in rec.rows["s_true"]]
     result = _result(rec, reason, ctrl.s_star, robot is not None, converged_at if reason ==
                      "converged" else None)
     result.source_arrays = source.arrays() if hasattr(source, "arrays") else {}
     return result
+
+
+def _true_features(ctrl, x):
+    """``s`` of a step's record: features already, or the exact Measurement to compute
+    them from (NaN where they cannot be computed)."""
+    if isinstance(x, measure.Measurement):
+        x = ctrl.error(x)[0]
+    return np.full_like(ctrl.s_star, np.nan) if x is None else x
 
 
 def _robot_step(robot, q, v, cfg):
