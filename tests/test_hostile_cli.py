@@ -78,7 +78,7 @@ CASES = [  # id, argv, message part
     ("images-jpeg-in-png", ["score", "--images", "jpeg", "--init", "init.txt"],
      "0.png (frame 0): not a decodable image (expected a PNG or PNM file, found a JPEG)"),
     ("init-degenerate", ["score", "--images", "imgs", "--init", "degen.txt"],
-     "degen.txt: expected a contour enclosing an area"),
+     "degen.txt: expected at least 3 distinct contour points (polygon), found 1"),
     ("init-collinear", ["score", "--images", "imgs", "--init", "collinear.txt"],
      "collinear.txt: expected a contour enclosing an area"),
     ("init-outside", ["score", "--images", "imgs", "--init", "outside.txt"],

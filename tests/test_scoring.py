@@ -109,7 +109,7 @@ def test_score_cli_bad_inputs(tiny, tmp_path, capsys):
     init = tmp_path / "init.txt"
     init.write_text("1 2\n3 4\n5 6\n")
     rc = main(["score", "--images", str(tiny.path), "--init", str(init)])
-    assert rc == 2 and "expected at least 4 contour points, found 3" in capsys.readouterr().err
+    assert rc == 2 and "expected a contour enclosing an area" in capsys.readouterr().err
     init.write_text("1 2\n3 x\n5 6\n7 8\n")
     rc = main(["score", "--images", str(tiny.path), "--init", str(init)])
     assert rc == 2 and "init.txt:2: expected 2 numbers 'u v'" in capsys.readouterr().err

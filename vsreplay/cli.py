@@ -55,7 +55,13 @@ def _parser():
                     f"and ecc)")
     sc.add_argument("--out", type=Path, default=Path("runs"), help="root of the run folders")
     sc.add_argument("--images", type=Path, help="score a plain image folder instead")
-    sc.add_argument("--init", type=Path, help="initial contour of --images (u v per line)")
+    sc.add_argument("--init", type=Path, help="initial contour of --images (u v per line; a "
+                    "'# kind: polygon|points|bspline' line or --init-kind says how to read "
+                    "it)")
+    sc.add_argument("--init-kind", choices=["polygon", "points", "bspline"],
+                    help="the --init points are polygon vertices, points on a smooth outline "
+                    "or B-spline control points (default: the file's '# kind:' line, else "
+                    "polygon below 8 points, points from 8)")
     sc.add_argument("--corners", type=Path, help="corner file of --images (8 numbers a line)")
     sc.add_argument("--fps", type=float, default=25.0, help="frame rate of --images")
     sc.add_argument("--external", type=Path, help="score an external tracker's results file "
@@ -454,7 +460,6 @@ def cmd_score(args):
     from vsreplay.dataset import ImageFolder
     from vsreplay.outputs import check_destination, single_component
     from vsreplay.replay.scoring import (
-        check_contour_in_image,
         check_run_destination,
         make_tracker_factory,
         read_init_contour,
@@ -472,9 +477,8 @@ def cmd_score(args):
                                  f"folder name of --images {args.images}:")
         inputs = [p for p in (args.images, args.init, args.corners) if p is not None]
         check_destination(args.out, inputs, "--out")
-        contour = read_init_contour(args.init)
         folder = ImageFolder(args.images, corners=args.corners, fps=args.fps)
-        check_contour_in_image(contour, folder.size, args.init)
+        contour = read_init_contour(args.init, args.init_kind, size=folder.size)
         for name in trackers:
             check_run_destination(args.out / label / name, inputs, args.force)
         _say_if_compiling(trackers)

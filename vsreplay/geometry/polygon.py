@@ -104,3 +104,83 @@ def polygon_moments(xy):
         mu11=float(sgn * (m11 - m00 * xg * yg)),
         mu02=float(sgn * (m02 - m00 * yg * yg)),
     )
+
+
+def resample_closed(xy, n, weights=False):
+    """``n`` points evenly spaced in arc length along the closed polyline through ``xy``.
+
+    Parameters
+    ----------
+    xy : array_like, shape (N, 2), float
+        Vertices (the last joins the first), any length unit; repeated consecutive
+        vertices are allowed (zero-length sides).
+    n : int
+        Points wanted (>= 1).
+    weights : bool
+        Also return where each point lies: vertex indices ``i`` (n,) and fractions ``w``
+        (n,), point ``k`` = ``(1 - w) xy[i] + w xy[(i + 1) % N]`` (to sample another
+        polyline with the same vertex count at the same places).
+
+    Returns
+    -------
+    ndarray, shape (n, 2), float64
+        The first point is ``xy[0]``; point ``i`` lies at arc length ``i L / n`` from it
+        (``L`` the perimeter), in the polyline's direction. With ``weights``: ``(points,
+        i, w)``.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 2 vertices, or a perimeter of zero.
+    """
+    p = _check.finite(xy, (None, 2), "xy")
+    if len(p) < 2 or n < 1:
+        raise ValueError(f"xy: expected at least 2 vertices and n >= 1, got {len(p)} and {n}")
+    closed = np.vstack([p, p[:1]])
+    seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if not s[-1] > 0:
+        raise ValueError("xy: the polyline has no length (all vertices equal)")
+    t = np.arange(n) * (s[-1] / n)
+    i = np.clip(np.searchsorted(s, t, side="right") - 1, 0, len(seg) - 1)
+    w = np.where(seg[i] > 0, (t - s[i]) / np.where(seg[i] > 0, seg[i], 1.0), 0.0)
+    out = closed[i] + w[:, None] * (closed[i + 1] - closed[i])
+    return (out, i, w) if weights else out
+
+
+def _orient(p0, p1, q):
+    return np.sign((p1[..., 0] - p0[..., 0]) * (q[..., 1] - p0[..., 1])
+                   - (p1[..., 1] - p0[..., 1]) * (q[..., 0] - p0[..., 0]))
+
+
+def _boxes_meet(A, B, C, D):
+    ok = True
+    for k in (0, 1):
+        lo1, hi1 = np.minimum(A[..., k], B[..., k]), np.maximum(A[..., k], B[..., k])
+        lo2, hi2 = np.minimum(C[..., k], D[..., k]), np.maximum(C[..., k], D[..., k])
+        ok = ok & (lo1 <= hi2) & (lo2 <= hi1)
+    return ok
+
+
+def self_intersections(xy, block=256):
+    """Pairs ``(i, j)``, ``i < j``, of non-adjacent sides of the closed polyline ``xy``
+    (N, 2) that cross or touch (side ``i`` joins vertex ``i`` to ``i + 1``); empty when it
+    is simple.
+
+    Exact orientation tests on the vertices (no tolerance); collinear overlapping sides
+    count as touching. Sides are compared ``block`` rows at a time (memory ``block x N``).
+    """
+    p = _check.finite(xy, (None, 2), "xy")
+    a, b = p, np.roll(p, -1, axis=0)
+    n = len(p)
+    out = []
+    for r0 in range(0, n, block):
+        A, B = a[r0:r0 + block, None], b[r0:r0 + block, None]
+        C, D = a[None, :], b[None, :]
+        cross = (_orient(A, B, C) * _orient(A, B, D) <= 0) & \
+            (_orient(C, D, A) * _orient(C, D, B) <= 0) & _boxes_meet(A, B, C, D)
+        i, j = np.nonzero(cross)
+        i = i + r0
+        keep = (j >= i + 2) & ~((i == 0) & (j == n - 1))  # adjacent sides share a vertex
+        out += list(zip(i[keep].tolist(), j[keep].tolist(), strict=True))
+    return out

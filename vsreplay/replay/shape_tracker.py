@@ -41,6 +41,7 @@ import cv2
 import numpy as np
 
 from vsreplay.geometry.homography import apply_homography
+from vsreplay.geometry.polygon import resample_closed
 from vsreplay.replay import bspline, kalman, robust
 from vsreplay.replay.api import LOST, TRACKING, TrackStep, to_gray
 from vsreplay.replay.edges import EdgeSearch
@@ -154,8 +155,10 @@ class ShapeTracker:
         if contour.ndim != 2 or contour.shape[1] != 2 or len(contour) < 4:
             raise ValueError(f"contour_px: expected shape (N >= 4, 2), got {contour.shape}")
         self.contour0 = contour
-        idx = np.round(np.linspace(0, len(contour), self.cfg.n_samples, endpoint=False))
-        self.template = contour[idx.astype(int) % len(contour)]
+        # the tracker's own samples, evenly in arc length along the given outline (a sparse
+        # polygon's sides are sampled, not its vertices repeated)
+        self.template, self._tmpl_i, self._tmpl_w = resample_closed(
+            contour, self.cfg.n_samples, weights=True)
         # the shape space is centred on the template's centroid: a small rotation or scale
         # must not move the target by its distance from the image origin
         self.centre = self.template.mean(axis=0)
@@ -262,9 +265,10 @@ class ShapeTracker:
 
         The true shape vector is the affine fit of the true contour, sampled where the
         template was, to the centred template; the covariance is the step's."""
-        idx = np.round(np.linspace(0, len(true_contour_px), self.cfg.n_samples,
-                                   endpoint=False)).astype(int) % len(true_contour_px)
-        e = self.kf.x[:6] - self._shape_of(np.asarray(true_contour_px, dtype=np.float64)[idx])
+        true = np.asarray(true_contour_px, dtype=np.float64)
+        i, w = self._tmpl_i, self._tmpl_w[:, None]
+        at_template = (1 - w) * true[i] + w * true[(i + 1) % len(true)]
+        e = self.kf.x[:6] - self._shape_of(at_template)
         P = step.covariance
         return float(e @ np.linalg.solve(P, e)), 6
 
