@@ -738,7 +738,7 @@ def _servo_list():
     print("  FILE.urdf    your own robot")
     print("sources:")
     for name, desc in SOURCES.items():
-        print(f"  {name:<12} {desc}")
+        print(f"  {name:<20} {desc}")
     print("noise models:")
     for name, desc in NOISE_MODELS.items():
         print(f"  {name:<12} {desc}")
