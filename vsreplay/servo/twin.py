@@ -176,15 +176,21 @@ class TruthSource:
 
 class NoisySource:
     """Truth with a noise model on the image measurements, geometry re-estimated from
-    them (``noise:NAME``)."""
+    them (``noise:NAME``); PnP also refines from the previous step's pose, as a tracking
+    system would (see :func:`vsreplay.servo.measure.estimate_pose`)."""
 
     def __init__(self, scene, model, rng, desired):
         self.scene, self.model, self.rng, self.desired = scene, model, rng, desired
         self.name = f"noise:{model.name}"
+        self._pose = None
 
     def measure(self, true, step=None):
         """The Measurement the camera gives, from the exact one ``true`` of this step."""
-        return measure.estimate(self.scene, self.model.apply(true, self.rng), self.desired)
+        meas = measure.estimate(self.scene, self.model.apply(true, self.rng), self.desired,
+                                self._pose)
+        if meas.obj2cam is not None:
+            self._pose = meas.obj2cam
+        return meas
 
 
 def _true_image(scene, true):
