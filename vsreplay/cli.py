@@ -190,7 +190,7 @@ def _generate(spec, path, out, force=False, quiet=False, allow_outside=False):
 
     out = out or default_output_root() / spec.name
     with tqdm(total=spec.frames, desc=f"generate {spec.name}", unit="frame",
-              disable=quiet, file=sys.stderr, leave=False) as bar:
+              disable=True if quiet else None, file=sys.stderr, leave=False) as bar:
         return generate(spec, out, base_dir=path.parent, force=force, inputs=[path],
                         progress=lambda n: bar.update(n - bar.n), allow_outside=allow_outside)
 
@@ -362,7 +362,7 @@ def _score_all(datasets, trackers, out_root, *, external=None, replace=False, re
         if external and name == external[1] and path == datasets[0]:
             score_external(ds, external[0], name, out, replace=replace)
         else:
-            with tqdm(total=ds.n_frames, desc=f"score {name} on {label}",
+            with tqdm(total=ds.n_frames, desc=f"score {name} on {label}", disable=None,
                       unit="frame", file=sys.stderr, leave=False) as bar:
                 score_dataset(ds, name, out, progress=lambda n: bar.update(n - bar.n),
                               replace=replace, before_commit=_replay_recorder(ds, out, record))
