@@ -100,6 +100,7 @@ class RenderedSource:
         self.scene, self.spec, self.tracker_name = scene, synth_spec, tracker
         self.name = f"rendered:{tracker}"
         self.dt_s, self.base_dir, self.sink = dt_s, base_dir, sink
+        self.drain = None  # called before each render: wait for the sink's writes
         self.session = None
         self.last_info = {}
         self._tracker = None
@@ -119,26 +120,35 @@ class RenderedSource:
         return self.session
 
     def close(self):
-        if self._noise is not None:
-            self._noise[1].cancel()
+        if hasattr(self, "_pool"):
+            if self._noise is not None:
+                self._noise[1].cancel()
             self._pool.shutdown(wait=True)
+            del self._pool
             self._noise = None
         if self.session is not None:
             self.session.close()
             self.session = None
 
     def _fields(self, k):
-        """The noise of step ``k`` (drawn beforehand when it was asked for), and start
-        drawing that of step ``k + 1`` in a thread: the draw hides behind the render."""
+        """The noise of step ``k``: drawn beforehand (see :meth:`_prefetch`) when it was
+        asked for, else now."""
+        if self._noise is not None:
+            kk, fut = self._noise
+            self._noise = None
+            if kk == k:
+                return fut.result()
+        return self.session.noise_fields(k)
+
+    def _prefetch(self, k):
+        """Start drawing the noise of step ``k`` in a thread, while this step is tracked
+        and the law computes (one core is idle then; during the render llvmpipe uses
+        both)."""
         from concurrent.futures import ThreadPoolExecutor
 
-        if self._noise is None:
+        if not hasattr(self, "_pool"):
             self._pool = ThreadPoolExecutor(1, "vsreplay-servo-noise")
-            self._noise = (k, self._pool.submit(self.session.noise_fields, k))
-        kk, fut = self._noise
-        fields = fut.result() if kk == k else self.session.noise_fields(k)
-        self._noise = (k + 1, self._pool.submit(self.session.noise_fields, k + 1))
-        return fields
+        self._noise = (k, self._pool.submit(self.session.noise_fields, k))
 
     def __enter__(self):
         self.open()
@@ -170,11 +180,14 @@ class RenderedSource:
                               "render_ms": 0.0, "track_ms": 0.0, "step_ms": step_ms}
             self._contours.append(None)
             return measure.Measurement()
+        if self.drain is not None:
+            self.drain()  # the last step's frame written: the render gets both cores
         t0 = time.perf_counter()
         fields = self._fields(step.k)
         images = session.finish(step.k, session.render(plan, self._exposure(step.cam2world,
                                                                             step.screw)), fields)
         t1 = time.perf_counter()
+        self._prefetch(step.k + 1)
         if self.sink is not None:
             self.sink(plan, images)
         meas = self._track(step.k, plan, images)
@@ -296,9 +309,11 @@ class FramesDataset:
 
         session = self.source.open()
         spec = session.spec
+        # deflate level 0: a rendered frame with sensor noise barely compresses (783 KB at
+        # level 1 against 901 KB stored, 640x480 RGB) and level 1 costs 14.6 ms a frame to
+        # level 0's 1.7 ms: stored, the encoding hides behind the tracker's step
         self.writer = DatasetWriter(self.out_dir, self.max_frames, len(session.geom.contour_obj),
-                                    stereo=session.stereo is not None,
-                                    png_compression=spec.output.png_compression,
+                                    stereo=session.stereo is not None, png_compression=0,
                                     png_strategy=spec.output.png_strategy)
         self.writer.__enter__()
         self.reference = session.plan(0, session.desired, occluders=False)
@@ -306,7 +321,7 @@ class FramesDataset:
         self.writer.write_array("contours/samples_obj.npy", session.geom.contour_obj)
         self.writer.write_array("contours/reference_uv.npy", self.reference.truth.contour_uv)
         self._pool = ThreadPoolExecutor(1, "vsreplay-servo-write")
-        self.source.sink = self.add
+        self.source.sink, self.source.drain = self.add, self.drain
         return self
 
     def add(self, plan, images):
@@ -318,6 +333,13 @@ class FramesDataset:
                                                plan.truth))
         while len(self._pending) > self.PENDING:
             self._pending.pop(0).result()
+
+    def drain(self):
+        """Wait for the frames queued so far: the PNG encoding runs while a step is tracked
+        and controlled (one core free), not while the next one renders."""
+        for f in self._pending:
+            f.result()
+        self._pending = []
 
     def finish(self, fps):
         """Write the truth table and the manifest of the steps rendered (those before the
@@ -346,5 +368,5 @@ class FramesDataset:
 
     def __exit__(self, *exc):
         self._pool.shutdown(wait=True)
-        self.source.sink = None
+        self.source.sink = self.source.drain = None
         return self.writer.__exit__(*exc)
