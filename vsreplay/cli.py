@@ -528,7 +528,8 @@ def cmd_sweep(args):
           f"{plan['render_units']} render, {plan['score_units']} score and "
           f"{plan['servo_units']} servo units; estimated "
           f"{plan['estimated_render_s'] / 60:.1f} min of rendering and "
-          f"{plan['estimated_track_s'] / 60:.1f} min of tracking (CPU), before reuse")
+          f"{plan['estimated_track_s'] / 60:.1f} min of tracking (one core's time; divide by "
+          f"the workers), before reuse")
     if args.dry_run:
         for j in jobs:
             labels = ", ".join(f"{k}={v}" for k, v in j["labels"].items())

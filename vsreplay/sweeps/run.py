@@ -33,9 +33,12 @@ from vsreplay.sweeps.spec import combinations, sequence_spec
 
 MARKER = ".vsreplay-sweep"
 SCHEDULER_TIMEOUT_S = 10
-#: Cost model of the dry run, measured on this project's machines (2 cores, llvmpipe):
-#: ms per rendered frame per megapixel (with shadows about twice), ms per tracked frame.
-RENDER_MS_PER_MPIX = 160.0
+#: Cost model of the dry run, one core's time as a sweep worker spends it (llvmpipe on one
+#: thread, PNG encoding, truth), fitted on this project's machines: ms per generated
+#: frame = RENDER_MS_FIXED + RENDER_MS_PER_MPIX x megapixels (occlusion-sweep at 320x240:
+#: about 110 ms); ms per tracked frame per tracker.
+RENDER_MS_FIXED = 60.0
+RENDER_MS_PER_MPIX = 600.0
 TRACK_MS = {"seed": 3.0, "ecc": 15.0, "klt": 4.0, "orb": 12.0, "sift": 40.0}
 
 
@@ -88,7 +91,8 @@ def estimate(jobs):
     """The dry run's figures: sequences, units, frames, estimated CPU seconds."""
     rendered = [j for j in jobs if j["trackers"]]
     frames = sum(j["frames"] for j in rendered)
-    render_s = sum(j["frames"] * j["pixels"] / 1e6 * RENDER_MS_PER_MPIX for j in rendered) / 1e3
+    render_s = sum(j["frames"] * (RENDER_MS_FIXED + j["pixels"] / 1e6 * RENDER_MS_PER_MPIX)
+                   for j in rendered) / 1e3
     track_s = sum(j["frames"] * TRACK_MS.get(t, 10.0) for j in jobs for t in j["trackers"]) / 1e3
     return {"sequences": len(jobs), "render_units": len(jobs) if jobs[0]["trackers"] else 0,
             "score_units": sum(len(j["trackers"]) for j in jobs),
