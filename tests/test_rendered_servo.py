@@ -159,3 +159,24 @@ def test_the_report_shows_the_rendered_views_and_the_tracking_error(book_runs, t
     assert "Runs on book-clean: feature error and speeds against time" in html
     rel = os.path.relpath(rendered / "recording.rrd", tmp_path / "r")
     assert f'<a href="{rel}">' in html
+
+
+def test_the_dot_trackers_first_call_reports_only_dots_it_found():
+    import cv2
+
+    from vsreplay.servo.dots import DotTracker
+
+    img = np.full((120, 160), 200, np.uint8)
+    dots = np.array([[40.0, 40.0], [120.0, 40.0], [120.0, 90.0], [40.0, 90.0]])
+    for u, v in dots[:3]:  # the fourth dot is not in the image (hidden)
+        cv2.circle(img, (int(u), int(v)), 4, 20, -1, cv2.LINE_AA)
+    left, _ = DotTracker(None, dots + 0.7).track([img])
+    assert np.all(np.isfinite(left[:3])) and np.all(np.isnan(left[3]))
+    np.testing.assert_allclose(left[:3], dots[:3], atol=0.1)
+    # a start far outside the image or NaN: not found, no error
+    far = np.vstack([dots[:3], [[500.0, -300.0]]])
+    left, _ = DotTracker(None, far).track([img])
+    assert np.all(np.isnan(left[3]))
+    nan = np.vstack([dots[:3], [[np.nan, np.nan]]])
+    left, _ = DotTracker(None, nan).track([img])
+    assert np.all(np.isnan(left[3])) and np.all(np.isfinite(left[:3]))

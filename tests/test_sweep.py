@@ -289,3 +289,74 @@ def test_a_failing_unit_is_recorded_and_the_sweep_goes_on(tmp_path, capsys):
     assert res.set_index("axis:look").loc["at", "frames"] == 4
     assert pd.isna(res.set_index("axis:look").loc["away", "frames"])
     assert len(list((out / "units" / "datasets").iterdir())) == 1  # the good one only
+
+
+@pytest.mark.parametrize("axis, message", [
+    ({"path": "camera.noise_std", "values": [0.5, 2.0], "labels": ["off", 2.0]},
+     "'labels' mixes numbers and names"),
+    ({"path": "camera.noise_std", "values": [0.5, 2.0], "labels": ["a", "a"]},
+     "two values share a label"),
+])
+def test_bad_axis_labels_are_exit_2(tmp_path, capsys, axis, message):
+    path = small_spec(tmp_path, axes=[axis])
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--dry-run"]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_range_labels_are_round_numbers_a_subset_can_name():
+    spec = parse_sweep_spec({"name": "s", "scenario": "book-clean", "axes": [
+        {"name": "noise", "path": "camera.noise_std", "range": {"start": 0, "stop": 1,
+                                                                "num": 11}}],
+        "subset": [{"noise": 0.3}]})
+    assert spec.axes[0].resolved_labels()[3] == 0.3
+    (job,) = plan_sweep(spec, CATALOGUE.parent)
+    assert job["spec"]["camera"]["noise_std"] == 0.3
+
+
+def test_a_servo_unit_is_recomputed_when_its_scenario_file_changes(tmp_path, capsys):
+    # the servo spec names its scenario by path; the unit's key holds the file's content
+    scenario = tmp_path / "mybook.toml"
+    text = (CATALOGUE.parents[1] / "book-clean.toml").read_text()
+    scenario.write_text(text.replace('name = "book-clean"', 'name = "mybook"'))
+    path = tmp_path / "s.toml"
+    path.write_text(_toml({"name": "s", "scenario": "mybook.toml", "trackers": [],
+                           "laws": ["hybrid"], "servo": {"set": ["control.max_steps=20"]}}))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    first = pd.read_parquet(out / "servo_results.parquet")
+    moved = scenario.read_text().replace("t_m = [0.09, -0.06, -0.55]", "t_m = [0.05, -0.06, -0.55]")
+    assert moved != scenario.read_text()
+    scenario.write_text(moved)
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    assert pd.read_parquet(out / "units.parquet")["status"].tolist() == ["computed"]
+    again = pd.read_parquet(out / "servo_results.parquet")
+    assert again["run"].iloc[0] != first["run"].iloc[0]
+    assert again["path_length_ratio"].iloc[0] != first["path_length_ratio"].iloc[0]
+
+
+def test_the_gate_of_a_sweep_without_scores_fails_its_checks_cleanly(tmp_path, capsys):
+    path = tmp_path / "laws.toml"
+    path.write_text(_toml({"name": "laws", "scenario": "book-clean", "trackers": [],
+                           "laws": ["hybrid"], "servo": {"set": ["control.max_steps=10"]}}))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    config = tmp_path / "g.toml"
+    config.write_text("[[sweep.not_worse]]\na = 'x'\nb = 'y'\nmetric = 'corner_rms_mean_px'\n"
+                      "margin = 1\n")
+    capsys.readouterr()
+    assert main(["gate", str(out), "--config", str(config)]) == 2  # no trackers x, y
+    assert "'x' is not a tracker of the sweep" in capsys.readouterr().err
+    config.write_text('[sweep]\nmetrics = "x"\n')
+    assert main(["gate", str(out), "--config", str(config)]) == 2
+    assert "field 'sweep.metrics': expected a table" in capsys.readouterr().err
+
+
+def test_no_output_inside_a_servo_run_folder(tmp_path, capsys):
+    out = tmp_path / "servo"
+    assert main(["servo", "table1-ibvs", "--steps", "5", "--out", str(out)]) == 0
+    run = out / "table1-ibvs"
+    before = sorted(p.name for p in run.iterdir())
+    path = small_spec(tmp_path)
+    assert main(["sweep", str(path), "--out", str(run / "sub"), "--dry-run"]) == 2
+    assert "is inside the vsreplay dataset or run folder" in capsys.readouterr().err
+    assert sorted(p.name for p in run.iterdir()) == before

@@ -561,6 +561,8 @@ def cmd_export(args):
     from vsreplay.servo.runs import is_servo_run
 
     check_destination(args.out, args.paths, "--out")
+    if args.out.exists() and not args.out.is_dir():
+        raise InputError(f"--out {args.out}: is a file; expected a folder to write into")
     jobs = []
     for p in args.paths:
         kind = ("replay" if is_run_folder(p) else "servo" if is_servo_run(p)

@@ -57,10 +57,12 @@ def _inside(a, b):
 
 
 def enclosing_output(path):
-    """The vsreplay dataset or run folder that ``path`` lies in (itself excluded), or None."""
+    """The vsreplay dataset, run or servo run folder that ``path`` lies in (itself
+    excluded), or None."""
     for parent in _resolved(path).parents:
         if ((parent / "manifest.json").is_file() and (parent / "truth.parquet").is_file()) or \
-                ((parent / "run.json").is_file() and (parent / "frames.parquet").is_file()):
+                ((parent / "run.json").is_file() and ((parent / "frames.parquet").is_file()
+                                                      or (parent / "steps.parquet").is_file())):
             return parent
     return None
 

@@ -491,11 +491,14 @@ def read_init_contour(path, kind=None, samples=INIT_SAMPLES, size=None):
     if np.linalg.svd(centred, compute_uv=False)[-1] <= 1e-9 * max(np.abs(centred).max(), 1):
         raise InputError(f"{path}: expected a contour enclosing an area (at least 1 px²), "
                          f"found collinear points")
-    crossing = self_intersections(pts if kind == "polygon" else outline)
+    # (a polygon of thousands of vertices, a mask's outline, is checked on 2048 samples of
+    # it: the exact test is quadratic in the vertices)
+    crossing = self_intersections(outline if kind != "polygon" else
+                                  pts if len(pts) <= 2048 else resample_closed(pts, 2048))
     if crossing:
         i, j = crossing[0]
         what = (f"sides {i + 1}-{i + 2} and {j + 1}-{(j + 1) % len(pts) + 1}"
-                if kind == "polygon" else "the outline")
+                if kind == "polygon" and len(pts) <= 2048 else "the outline")
         raise InputError(f"{path}: the {kind} contour crosses itself ({what}); expected a "
                          f"simple closed outline")
     area = abs(signed_area(outline))

@@ -113,7 +113,7 @@ def tum_text(t_s, cam2world, where="TUM trajectory"):
     return "\n".join([HEADER, *lines]) + "\n"
 
 
-def write_tum(path, t_s, cam2world, *, inputs=()):
+def write_tum(path, t_s, cam2world, *, inputs=(), check=True):
     """Write poses at times as a TUM trajectory file, atomically.
 
     Parameters
@@ -133,6 +133,13 @@ def write_tum(path, t_s, cam2world, *, inputs=()):
         ``path``.
     """
     text = tum_text(t_s, cam2world, where=str(path))
+    if not check:  # the caller writes into the partial folder of the run it is creating
+        import os
+
+        tmp = Path(path).parent / f".{Path(path).name}.partial-{os.getpid()}"
+        tmp.write_text(text)
+        os.replace(tmp, path)
+        return Path(path)
     return write_file_atomic(path, text, inputs=inputs, what="TUM trajectory")
 
 
@@ -178,7 +185,8 @@ def servo_tum(run_dir, out_path, *, into_run=False):
         poses = pose_columns(steps)
     except KeyError as e:
         raise InputError(f"{Path(run_dir) / 'steps.parquet'}: no column {e.args[0]}") from None
-    write_tum(out_path, steps["t_s"], poses, inputs=[] if into_run else [run_dir])
+    write_tum(out_path, steps["t_s"], poses, inputs=[] if into_run else [run_dir],
+              check=not into_run)
     return len(steps)
 
 

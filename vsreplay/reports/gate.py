@@ -299,11 +299,18 @@ def _parse_sweep_gate(part, where):
     """The ``[sweep]`` part (see the module docstring)."""
     from vsreplay.sweeps.summary import HEADLINE
 
-    if not isinstance(part, dict) or set(part) - {"metrics", "not_worse", "trackers"}:
-        extra = sorted(set(part) - {"metrics", "not_worse", "trackers"}) \
-            if isinstance(part, dict) else [_type(part)]
+    if not isinstance(part, dict):
+        raise InputError(f"{where}: field 'sweep': expected a table, found {_type(part)}")
+    if set(part) - {"metrics", "not_worse", "trackers"}:
+        extra = sorted(set(part) - {"metrics", "not_worse", "trackers"})
         raise InputError(f"{where}: field 'sweep': unknown key {extra[0]!r}; expected "
                          f"metrics, not_worse and trackers")
+    if not isinstance(part.get("metrics", {}), dict):
+        raise InputError(f"{where}: field 'sweep.metrics': expected a table of "
+                         f"[sweep.metrics.NAME] tables, found {_type(part['metrics'])}")
+    if not isinstance(part.get("not_worse", []), list):
+        raise InputError(f"{where}: field 'sweep.not_worse': expected [[sweep.not_worse]] "
+                         f"entries, found {_type(part['not_worse'])}")
     trackers = part.get("trackers")
     if trackers is not None and (not isinstance(trackers, list) or not all(
             isinstance(t, str) for t in trackers)):
@@ -325,13 +332,16 @@ def _parse_sweep_gate(part, where):
                 raise InputError(f"{where}: field '{f}.{_key(kind)}': expected a finite "
                                  f"number, found {_type(limit)} {limit!r}")
             thresholds.append(Threshold(metric, kind, float(limit)))
+        if "min_mean" in spec and "max_mean" in spec and spec["min_mean"] > spec["max_mean"]:
+            raise InputError(f"{where}: field '{f}': min_mean {spec['min_mean']!r} is above "
+                             f"max_mean {spec['max_mean']!r}; no value can pass")
     nw = []
     for i, entry in enumerate(part.get("not_worse") or []):
         f = f"sweep.not_worse.{i}"
         if not isinstance(entry, dict) or set(entry) != {"a", "b", "metric", "margin"}:
             raise InputError(f"{where}: field '{f}': expected a, b, metric and margin, found "
                              f"{sorted(entry) if isinstance(entry, dict) else _type(entry)}")
-        if entry["metric"] not in HEADLINE:
+        if not isinstance(entry["metric"], str) or entry["metric"] not in HEADLINE:
             raise InputError(f"{where}: field '{f}.metric': expected one of "
                              f"{', '.join(HEADLINE)}, found {entry['metric']!r}")
         m = entry["margin"]
@@ -554,7 +564,8 @@ def _sweep_checks(path, config):
     if unknown:
         raise InputError(f"{config.path}: field 'sweep.trackers': {unknown[0]!r} is not a "
                          f"tracker of the sweep {path} ({', '.join(trackers)})")
-    rows = {(r["tracker"], r["metric"]): r for r in doc["statistics"]["metrics"]}
+    stats_doc = doc.get("statistics") or {}  # None: no score unit of the sweep succeeded
+    rows = {(r["tracker"], r["metric"]): r for r in stats_doc.get("metrics", [])}
     out = []
     for t in wanted:
         for th in config.sweep.thresholds:
@@ -566,8 +577,8 @@ def _sweep_checks(path, config):
             what = {"mean": "mean", "high": "upper 95 % bound", "low": "lower 95 % bound"}[stat]
             if value is None:
                 out.append(Check(**common, value=None, passed=config.not_computable == "pass",
-                                 message=f"{th.metric} {what} not computable (fewer "
-                                         f"than 2 sequences?)", computable=False))
+                                 message=f"{th.metric} {what} not computable (no scored "
+                                         f"sequence, or fewer than 2)", computable=False))
                 continue
             passed = value <= th.limit if op == "<=" else value >= th.limit
             shown = _SHOWN[op][0 if passed else 1]
@@ -579,7 +590,8 @@ def _sweep_checks(path, config):
             if t not in trackers:
                 raise InputError(f"{config.path}: field 'sweep.not_worse': {t!r} is not a "
                                  f"tracker of the sweep {path} ({', '.join(trackers)})")
-        a, b = _paired(res, nw.a, nw.b, nw.metric)
+        a, b = _paired(res, nw.a, nw.b, nw.metric) if nw.metric in res.columns \
+            else (np.array([]), np.array([]))
         r = stats.not_worse(a, b, nw.margin, HEADLINE[nw.metric],
                             rng=np.random.default_rng(SEED))
         common = {"metric": nw.metric, "kind": "not_worse", "limit": nw.margin,

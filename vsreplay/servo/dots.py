@@ -52,7 +52,7 @@ def find_dot(gray, prediction, half_window, threshold, contrast):
     area : int
         Pixels of the blob (0 when none).
     """
-    if not np.all(np.isfinite(prediction)):
+    if not np.all(np.isfinite(prediction)) or not np.all(np.abs(prediction) < 1e7):
         return None, 0
     u0, v0, u1, v1 = _window(gray.shape, prediction, half_window)
     if u1 - u0 < 3 or v1 - v0 < 3:
@@ -85,6 +85,8 @@ class _Camera1:
         self.vel = np.zeros_like(self.pos)
         dark, bright = [], []
         for p in self.pos:
+            if not (np.all(np.isfinite(p)) and _inside(gray.shape, p)):
+                continue  # no start: the dot is found when it comes near its last position
             u0, v0, u1, v1 = _window(gray.shape, p, 2 * MIN_HALF_WINDOW_PX)
             win = gray[v0:v1, u0:u1]
             if win.size:
@@ -95,7 +97,7 @@ class _Camera1:
         self.threshold = 0.5 * (lo + hi)
         self.contrast = max(self.threshold - lo, 1.0)
         self.radius = np.full(len(self.pos), 2.0)
-        self.track(image, predict=False)
+        self.first = self.track(image, predict=False)  # NaN for dots not found
 
     def track(self, image, predict=True):
         gray = _gray(image)
@@ -151,7 +153,7 @@ class DotTracker:
             self._cams = [_Camera1(images[0], left)]
             if right is not None and len(images) > 1:
                 self._cams.append(_Camera1(images[1], right))
-            return self._cams[0].pos.copy(), (self._cams[1].pos.copy()
-                                              if len(self._cams) > 1 else None)
+            return self._cams[0].first.copy(), (self._cams[1].first.copy()
+                                                if len(self._cams) > 1 else None)
         out = [c.track(im) for c, im in zip(self._cams, images, strict=False)]
         return out[0], (out[1] if len(out) > 1 else None)

@@ -66,14 +66,19 @@ def plan_sweep(spec, base_dir):
     for labels, values, seed in combinations(spec):
         synth, path = sequence_spec(spec, base_dir, values, seed)
         data = synth.resolved()
-        rkey = units.render_key(data, info)
+        files = _file_inputs(synth, path)
+        rkey = units.render_key({"spec": data, "files": files} if files else data, info)
         servo = []
         for law in spec.laws:
             sdata = servo_spec_data(spec, path, values, seed, law)
             sspec = parse_servo_spec(sdata, f"sweep '{spec.name}', law {law}")
             prepare(sspec, path.parent)  # a law that does not fit, a robot out of reach
+            # the key holds what the servo spec only names: the sequence's scenario content
+            # and, for a replay: source, the replay run's content
+            inputs = {"servo": sspec.resolved(), "synth": data, "files": files,
+                      "replay": _replay_inputs(sspec.source)}
             servo.append({"law": law, "spec": sspec.resolved(),
-                          "key": units.unit_key("servo", sspec.resolved(), info)})
+                          "key": units.unit_key("servo", inputs, info)})
         jobs.append({"spec": data, "base_dir": str(path.parent), "render_key": rkey,
                      "score_keys": {t: units.score_key(rkey, t, spec.fail_px, info)
                                     for t in spec.trackers},
@@ -85,6 +90,28 @@ def plan_sweep(spec, base_dir):
         raise InputError(f"sweep '{spec.name}': two combinations give the same sequence (an "
                          f"axis whose values do not change the spec?)")
     return jobs
+
+
+def _file_inputs(synth, path):
+    """sha256 of the files a sequence's spec reads besides itself (a TUM trajectory)."""
+    from vsreplay.fileio import sha256_file
+
+    tr = synth.trajectory
+    if getattr(tr, "path", None):
+        p = Path(tr.path) if Path(tr.path).is_absolute() else path.parent / tr.path
+        return {"trajectory.path": sha256_file(p)}
+    return {}
+
+
+def _replay_inputs(source):
+    """sha256 of a replay: source's run.json and frames.parquet (None for other sources)."""
+    from vsreplay.fileio import sha256_file
+
+    if not source.startswith("replay:"):
+        return None
+    run = Path(source.split(":", 1)[1])
+    return {f: sha256_file(run / f) for f in ("run.json", "frames.parquet")
+            if (run / f).is_file()}
 
 
 def estimate(jobs):

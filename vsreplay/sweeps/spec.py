@@ -42,6 +42,10 @@ from vsreplay.synth.spec import _format_error, _Model
 MAX_SWEEP_SEQUENCES = 10_000
 
 
+def _all_numbers(values):
+    return all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+
+
 class Range(_Model):
     """``num`` evenly spaced numbers from ``start`` to ``stop`` (both included)."""
 
@@ -68,6 +72,12 @@ class Axis(_Model):
             raise ValueError("'values' is empty")
         if self.labels is not None and len(self.labels) != n:
             raise ValueError(f"'labels' has {len(self.labels)} entries, 'values' {n}")
+        labels = self.resolved_labels()
+        if len({repr(v) for v in labels}) != len(labels):
+            raise ValueError(f"two values share a label: {labels}")
+        if self.labels is not None and not (_all_numbers(self.labels)
+                                            or all(isinstance(v, str) for v in self.labels)):
+            raise ValueError(f"'labels' mixes numbers and names: {self.labels}")
         return self
 
     @property
@@ -78,8 +88,8 @@ class Axis(_Model):
     def resolved_values(self):
         """The values set into the spec."""
         if self.range is not None:
-            r = self.range
-            return [float(v) for v in np.linspace(r.start, r.stop, r.num)]
+            r = self.range  # 12 significant digits: 0.3, not 0.30000000000000004
+            return [float(f"{v:.12g}") for v in np.linspace(r.start, r.stop, r.num)]
         return list(self.values)
 
     def resolved_labels(self):
@@ -88,7 +98,7 @@ class Axis(_Model):
         vals = self.resolved_values()
         if self.labels is not None:
             return list(self.labels)
-        if all(isinstance(v, int | float | str) and not isinstance(v, bool) for v in vals):
+        if _all_numbers(vals) or all(isinstance(v, str) for v in vals):
             return vals
         return list(range(len(vals)))
 

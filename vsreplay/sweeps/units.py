@@ -218,10 +218,8 @@ def run_sequence(job, root):
         unit, not part of the compared results) and the metrics of :data:`METRICS` or
         :data:`SERVO_METRICS`.
     """
-    from vsreplay.errors import VsreplayError
-
     prepare_worker()
-    errors = (VsreplayError, OSError, RuntimeError, ValueError)
+    errors = Exception  # one unit's failure (cv2.error, a KeyError, ...) is its row
     rows = []
     if job["trackers"]:
         try:
