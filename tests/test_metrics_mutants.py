@@ -412,7 +412,7 @@ def test_the_failure_threshold_is_strict_and_in_px():
 
 def test_hidden_samples_do_not_count_in_the_failure_error():
     from vsreplay.replay.api import TrackStep
-    from vsreplay.replay.runner import _visible_error
+    from vsreplay.replay.runner import visible_error as _visible_error
 
     uv = _square_truth(T=4)
     flags = np.zeros((4, 8), np.uint8)

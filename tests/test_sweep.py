@@ -181,14 +181,14 @@ def test_a_killed_sweep_resumes_computing_only_the_missing_units(local_sweep, tm
 
 def test_the_gate_checks_sweep_statistics_and_paired_not_worse(local_sweep, tmp_path, capsys):
     from vsreplay.sweeps import stats
-    from vsreplay.sweeps.summary import SEED, _paired
+    from vsreplay.sweeps.summary import SEED, paired_values
 
     _, _, root, doc = local_sweep
     sweep = root / "local"
     ecc = next(m for m in doc["statistics"]["metrics"] if m["tracker"] == "ecc"
                and m["metric"] == "contour_error_mean_px")
     _, res = read_sweep(sweep)
-    a, b = _paired(res, "klt", "ecc", "contour_error_mean_px")
+    a, b = paired_values(res, "klt", "ecc", "contour_error_mean_px")
     bound = stats.not_worse(a, b, 0.0, "lower", rng=np.random.default_rng(SEED))["bound"]
     config = tmp_path / "gate.toml"
     config.write_text(f"""

@@ -520,7 +520,9 @@ def cmd_sweep(args):
     if args.workers < 1:
         raise InputError(f"--workers: expected at least 1, found {args.workers}")
     spec, base = load_sweep_spec(args.spec)
-    out = args.out or Path("sweeps") / single_component_name(spec.name)
+    from vsreplay.outputs import single_component
+
+    out = args.out or Path("sweeps") / single_component(spec.name, "sweep name")
     jobs = plan_sweep(spec, base)
     check_sweep_destination(out, spec, [args.spec])
     plan = estimate(jobs)
@@ -545,12 +547,6 @@ def cmd_sweep(args):
           f"{c.get('failed', 0)} failed units in {doc['wall_time_s']:.1f} s -> {out}")
     for f in doc["failures"][:5]:
         print(f"  failed: {f['sequence']} {f['unit']} {f['tracker']}: {f['message']}")
-
-
-def single_component_name(name):
-    from vsreplay.outputs import single_component
-
-    return single_component(name, "sweep name")
 
 
 def cmd_export(args):

@@ -28,7 +28,11 @@ class Protocol:
     reinit: bool = True
 
 
-def _visible_error(contour, truth_uv, flags):
+def visible_error(contour, truth_uv, flags):
+    """The alignment error of a tracked contour (N, 2) px: the mean distance of its visible
+    samples (``flags == 0``) to their true positions ``truth_uv`` (N, 2) px; inf without a
+    usable contour (none, of another sample count, not finite) or fewer than 2 visible
+    samples (a failure)."""
     vis = flags == 0
     if contour is None or np.shape(contour) != np.shape(truth_uv) \
             or not np.all(np.isfinite(contour)) or vis.sum() < 2:
@@ -142,7 +146,7 @@ def run_tracker(make_tracker, dataset, protocol=None, progress=None, init_contou
         else:
             row["status"] = LOST
         if uv is not None:
-            err = _visible_error(contour, uv[k], flags[k])
+            err = visible_error(contour, uv[k], flags[k])
             if not np.isfinite(err) or err > protocol.fail_px:
                 row["failure"] = True
                 if protocol.reinit:

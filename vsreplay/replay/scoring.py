@@ -525,18 +525,6 @@ def _check_in_image(pts, size, path, lines):
                          f"outside the {size[0]}x{size[1]} frames")
 
 
-def check_contour_in_image(contour, size, path):
-    """InputError unless every point of ``contour`` (N, 2) px lies on an image of
-    ``size`` (width, height) px."""
-    w, h = size
-    out = ~((contour[:, 0] >= -0.5) & (contour[:, 0] < w - 0.5) & (contour[:, 1] >= -0.5)
-            & (contour[:, 1] < h - 0.5))
-    if out.any():
-        i = int(np.argmax(out))
-        raise InputError(f"{path}:{i + 1}: point ({contour[i, 0]:g}, {contour[i, 1]:g}) px is "
-                         f"outside the {w}x{h} frames")
-
-
 def check_scorable(ds):
     """InputError unless the contour trackers can score dataset ``ds`` (a planar target)."""
     if not ds.manifest["target"]["planar"]:

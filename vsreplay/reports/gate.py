@@ -551,7 +551,7 @@ def _sweep_checks(path, config):
     """The ``[sweep]`` checks of a sweep folder."""
     from vsreplay.sweeps import stats
     from vsreplay.sweeps.run import read_sweep
-    from vsreplay.sweeps.summary import HEADLINE, SEED, _paired
+    from vsreplay.sweeps.summary import HEADLINE, SEED, paired_values
 
     if config.sweep is None:
         raise InputError(f"{config.path or 'gate configuration'}: no [sweep] part for the "
@@ -590,7 +590,7 @@ def _sweep_checks(path, config):
             if t not in trackers:
                 raise InputError(f"{config.path}: field 'sweep.not_worse': {t!r} is not a "
                                  f"tracker of the sweep {path} ({', '.join(trackers)})")
-        a, b = _paired(res, nw.a, nw.b, nw.metric) if nw.metric in res.columns \
+        a, b = paired_values(res, nw.a, nw.b, nw.metric) if nw.metric in res.columns \
             else (np.array([]), np.array([]))
         r = stats.not_worse(a, b, nw.margin, HEADLINE[nw.metric],
                             rng=np.random.default_rng(SEED))

@@ -67,14 +67,14 @@ def check_tracker(name, scene):
 
 
 def _tracking_error(contour, truth):
-    """Mean distance (px) of the visible tracked samples to their true positions (NaN:
-    fewer than 2 visible samples); inf without a usable contour."""
-    vis = truth.contour_flags == 0
-    if vis.sum() < 2:
+    """The scorer's alignment error of a tracked contour (px, see
+    :func:`vsreplay.replay.runner.visible_error`); NaN, not a failure, when fewer than 2
+    samples are visible: with nothing to see there is no error to state."""
+    from vsreplay.replay.runner import visible_error
+
+    if np.count_nonzero(truth.contour_flags == 0) < 2:
         return float("nan")
-    if contour is None or not np.all(np.isfinite(contour[vis])):
-        return float("inf")
-    return float(np.mean(np.linalg.norm(contour[vis] - truth.contour_uv[vis], axis=1)))
+    return visible_error(contour, truth.contour_uv, truth.contour_flags)
 
 
 class RenderedSource:

@@ -75,7 +75,7 @@ def sweep_statistics(res, spec):
         for metric, direction in HEADLINE.items():
             if metric not in ok.columns:
                 continue
-            a, b = _paired(ok, trackers[0], other, metric)
+            a, b = paired_values(ok, trackers[0], other, metric)
             if len(a) < 2:
                 continue
             cmp = stats.paired_comparison(a, b, rng=_rng())
@@ -87,7 +87,7 @@ def sweep_statistics(res, spec):
     return _clean(out)
 
 
-def _paired(df, a, b, metric):
+def paired_values(df, a, b, metric):
     """Values of ``metric`` for trackers ``a`` and ``b`` on the sequences both have."""
     wide = df.pivot_table(index="sequence", columns="tracker", values=metric, aggfunc="first")
     if a not in wide.columns or b not in wide.columns:
