@@ -166,7 +166,9 @@ def test_perspective_matching_recovers_a_known_homography_from_exact_normal_meas
 
     tr.match_edges = Exact()
     H0 = np.array([[1.0, 0.0, 3.0], [0.0, 1.0, -2.0], [0.0, 0.0, 1.0]])
-    H, iterations, inliers, matched = tr._match(np.zeros((240, 320), np.float32), H0)
+    H, iterations, inliers, matched, constrained = tr._match(np.zeros((240, 320), np.float32),
+                                                             H0)
+    assert constrained == 8  # a three-lobed outline fixes every direction
     np.testing.assert_allclose(matched, apply_homography(H, tr.template), atol=1e-9)  # px
     err = np.abs(apply_homography(H, template) - truth).max()
     assert err < 0.05  # px: limited by the polygonal truth (400 vertices), not the solver

@@ -255,6 +255,9 @@ class _Fields:
         corners = self.get(t, "corners_obj_m", "target.corners_obj_m")
         if corners is not None:
             self.matrix(corners, "target.corners_obj_m", 4, 3)
+        symmetry = t.get("symmetry")  # optional: datasets before it have none
+        if symmetry is not None:
+            self.string(symmetry, "target.symmetry", ["rotation"])
         points = self.get(t, "points_obj_m", "target.points_obj_m")
         if points is not None:
             self.matrix(points, "target.points_obj_m", None, 3, max_rows=MAX_POINTS)

@@ -37,6 +37,9 @@ class TrackStep:
         Normalised innovation squared of the measurement update, with ``dof``.
     dof : int or None
         Degrees of freedom of ``nis`` (the number of measurements used).
+    constrained : int or None
+        How many directions of its motion model the image constrained in this step
+        (the seed tracker: of the homography's 8); None where a tracker does not say.
     timings_ms : dict of str to float
         Wall time of each stage of this step, ms.
     """
@@ -48,6 +51,7 @@ class TrackStep:
     covariance: np.ndarray | None = None
     nis: float | None = None
     dof: int | None = None
+    constrained: int | None = None
     timings_ms: dict = field(default_factory=dict)
 
 

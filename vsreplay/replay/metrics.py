@@ -33,6 +33,26 @@ UNITS = {
 }
 
 
+def alignment_error(contour, truth_uv, flags, symmetric=False):
+    """Mean distance (px) of each visible tracked sample to the true position of the same
+    sample (``flags == 0``: visible); with ``symmetric`` (a disc, whose images do not show
+    which point of its rim is which: the homographies that map a conic onto itself are a
+    3-parameter family), to the visible true curve instead
+    (:func:`contour_to_curve_error`).
+
+    Returns inf without a usable contour (None, of another shape, not finite) or with
+    fewer than 2 visible samples (the replay protocol counts that as a failure)."""
+    vis = np.asarray(flags) == 0
+    if contour is None or np.shape(contour) != np.shape(truth_uv) \
+            or not np.all(np.isfinite(contour)) or vis.sum() < 2:
+        return np.inf
+    contour = np.asarray(contour, dtype=np.float64)
+    truth_uv = np.asarray(truth_uv, dtype=np.float64)
+    if symmetric:
+        return contour_to_curve_error(contour[vis], truth_uv, flags)
+    return float(np.mean(np.linalg.norm(contour[vis] - truth_uv[vis], axis=1)))
+
+
 def contour_to_curve_error(points, curve, flags=None):
     """Mean distance (px) from ``points`` (M, 2) to the closed polyline ``curve`` (N, 2).
 

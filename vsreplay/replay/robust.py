@@ -144,3 +144,55 @@ def curve_normals(tangent_op, points):
         n[i, 1] = -t[i, 0] * s
     return n
 
+
+
+@numba.njit(cache=True)
+def displacement_metric(Hn, ps):
+    """Mean squared image displacement of the samples ``ps`` (K, 2) per step of ``Hn``'s
+    first eight entries: ``M = (1/K) sum_i J_i^T J_i`` (8, 8), ``J_i`` the (2, 8)
+    Jacobian of the mapped sample ``i`` (both image directions, normalised units)."""
+    k = len(ps)
+    ex = np.zeros((k, 2))
+    ex[:, 0] = 1.0
+    ey = np.zeros((k, 2))
+    ey[:, 1] = 1.0
+    jx = homography_rows(Hn, ps, ex)
+    jy = homography_rows(Hn, ps, ey)
+    return (jx.T @ jx + jy.T @ jy) / max(k, 1)
+
+
+def constrained_step(A, b, metric, scale_px, max_std_px):
+    """Gauss-Newton step restricted to the directions that the measurements constrain.
+
+    The generalised eigenvectors ``v`` of ``A v = lam M v`` (``M`` the displacement
+    metric, :func:`displacement_metric`; ``v^T M v = 1``: a unit move along ``v``
+    displaces the whole contour by 1 unit RMS) split the step space: along ``v`` the
+    least-squares estimate has a standard deviation of ``scale_px / sqrt(lam)`` px of
+    RMS contour displacement (``scale_px`` the standard deviation of one edge
+    measurement). Directions where
+    that exceeds ``max_std_px`` -- a disc turning or bunching its samples along itself,
+    a polygon's hidden side -- are what the image does not see: the step leaves them
+    where the prediction put them (a truncated, not a damped, solve).
+
+    Parameters
+    ----------
+    A : ndarray, (8, 8)
+        Normal matrix of the weighted rows (unit weight per edge row).
+    b : ndarray, (8,)
+    metric : ndarray, (8, 8)
+        Displacement metric, symmetric positive definite.
+    scale_px, max_std_px : float, px
+
+    Returns
+    -------
+    step : ndarray, (8,)
+    constrained : int
+        Number of directions kept, 0 to 8.
+    """
+    L = np.linalg.cholesky(metric)
+    Li = np.linalg.inv(L)
+    lam, U = np.linalg.eigh(Li @ A @ Li.T)
+    V = Li.T @ U  # A V = M V diag(lam), V^T M V = I
+    keep = lam > (scale_px / max_std_px) ** 2
+    Vk = V[:, keep]
+    return Vk @ ((Vk.T @ b) / lam[keep]), int(keep.sum())

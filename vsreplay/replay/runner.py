@@ -3,7 +3,9 @@
 The tracker is initialised on frame 0 with the true contour. After each step the
 alignment error against the truth is checked (the mean distance of each visible
 tracked sample to the true position of the same sample: a contour that slides
-along the target's outline fails too); above ``fail_px`` the frame counts as a
+along the target's outline fails too; for a disc, whose images do not show which
+point of its rim is which, the mean distance to the true curve instead); above
+``fail_px`` the frame counts as a
 failure, the next ``skip`` frames are not processed, and the tracker is
 initialised again on the following frame with its true contour (as the VOT and MTF
 toolkits do). A tracker that raises is scored as failing on that frame.
@@ -17,6 +19,7 @@ import numpy as np
 from vsreplay.dataset.reader import release_pages
 from vsreplay.geometry.homography import normalize
 from vsreplay.replay.api import LOST
+from vsreplay.replay.metrics import alignment_error
 
 
 @dataclass(frozen=True)
@@ -28,16 +31,20 @@ class Protocol:
     reinit: bool = True
 
 
-def visible_error(contour, truth_uv, flags):
+def visible_error(contour, truth_uv, flags, symmetric=False):
     """The alignment error of a tracked contour (N, 2) px: the mean distance of its visible
-    samples (``flags == 0``) to their true positions ``truth_uv`` (N, 2) px; inf without a
-    usable contour (none, of another sample count, not finite) or fewer than 2 visible
-    samples (a failure)."""
-    vis = flags == 0
-    if contour is None or np.shape(contour) != np.shape(truth_uv) \
-            or not np.all(np.isfinite(contour)) or vis.sum() < 2:
-        return np.inf  # no usable contour (none, of another sample count, NaN): a failure
-    return float(np.mean(np.linalg.norm(contour[vis] - truth_uv[vis], axis=1)))
+    samples (``flags == 0``) to their true positions ``truth_uv`` (N, 2) px (with
+    ``symmetric``, a disc: to the true curve); inf without a usable
+    contour (none, of another sample count, not finite) or fewer than 2 visible samples
+    (a failure). See :func:`vsreplay.replay.metrics.alignment_error`."""
+    return alignment_error(contour, truth_uv, flags, symmetric)
+
+
+def rotation_symmetric(dataset):
+    """Whether the dataset's target looks the same turned about its centre (a disc: the
+    manifest's ``target.symmetry`` is ``"rotation"``)."""
+    manifest = getattr(dataset, "manifest", None) or {}
+    return manifest.get("target", {}).get("symmetry") == "rotation"
 
 
 RELEASE_EVERY = 32  # frames between drops of memory-mapped pages (peak: 32 frames of them)
@@ -80,6 +87,7 @@ def run_tracker(make_tracker, dataset, protocol=None, progress=None, init_contou
         uv = flags = None
         T, N = len(dataset), len(init_contour)
     camera = getattr(dataset, "camera", None)
+    symmetric = rotation_symmetric(dataset)
     if contours_out is None:
         contours = np.full((T, N, 2), np.nan)
     else:
@@ -134,6 +142,8 @@ def run_tracker(make_tracker, dataset, protocol=None, progress=None, init_contou
             row["iterations"] = step.iterations
             row["nis"] = np.nan if step.nis is None else float(step.nis)
             row["dof"] = 0 if step.dof is None else int(step.dof)
+            if step.constrained is not None:
+                row["constrained"] = int(step.constrained)
             for name, ms in step.timings_ms.items():
                 row[f"t_{name}"] = float(ms)
             if step.homography is not None:
@@ -146,7 +156,7 @@ def run_tracker(make_tracker, dataset, protocol=None, progress=None, init_contou
         else:
             row["status"] = LOST
         if uv is not None:
-            err = visible_error(contour, uv[k], flags[k])
+            err = visible_error(contour, uv[k], flags[k], symmetric)
             if not np.isfinite(err) or err > protocol.fail_px:
                 row["failure"] = True
                 if protocol.reinit:

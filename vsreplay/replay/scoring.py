@@ -31,7 +31,13 @@ from vsreplay.outputs import (
     write_file_atomic,
 )
 from vsreplay.replay import metrics
-from vsreplay.replay.runner import RELEASE_EVERY, Protocol, homography_to_truth, run_tracker
+from vsreplay.replay.runner import (
+    RELEASE_EVERY,
+    Protocol,
+    homography_to_truth,
+    rotation_symmetric,
+    run_tracker,
+)
 
 
 def tracker_names():
@@ -106,6 +112,7 @@ def frame_table(ds, rows, contours):
     uv, flags = ds.contours()
     ref_uv = ds.reference_contour()
     feats = _FeatureTruth(ds) if ds.manifest["target"]["planar"] else None
+    symmetric = rotation_symmetric(ds)
     out = []
     for r in rows:
         k = r["frame"]
@@ -121,9 +128,9 @@ def frame_table(ds, rows, contours):
             vis = flags[k] == 0
             rec["contour_error_px"] = metrics.contour_to_curve_error(c[vis], uv[k], flags[k]) \
                 if vis.sum() > 1 else np.nan
-            rec["alignment_error_px"] = float(np.mean(np.linalg.norm(c[vis] - uv[k][vis],
-                                                                     axis=1))) \
-                if vis.any() else np.nan
+            # a disc's rim carries no correspondence: its alignment is to the curve
+            rec["alignment_error_px"] = rec["contour_error_px"] if symmetric else float(
+                np.mean(np.linalg.norm(c[vis] - uv[k][vis], axis=1))) if vis.any() else np.nan
         else:
             rec["contour_error_px"] = rec["alignment_error_px"] = np.nan
         if "H" in r and "H_00" in t:

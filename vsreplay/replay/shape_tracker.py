@@ -15,13 +15,16 @@ Per frame:
    parameters on the **normal** residuals (point-to-line, rather than Eq. (10)'s
    point-to-point, which pulls samples along the contour too), in Hartley-normalised
    coordinates (ERRATA 2), with Tukey IRLS weights so that clutter, shadow and
-   occluder edges do not drag the fit. The first step uses the edges step 2 found
-   (``match_reuse_edges``); it stops when no sample moves by more than
+   occluder edges do not drag the fit; each step moves only along the directions the
+   image constrains (:func:`robust.constrained_step`: a disc fixes 5 of the 8, a
+   polygon with a side hidden 6), the others stay at the prediction. The first step
+   uses the edges step 2 found (``match_reuse_edges``); it stops when no sample moves by more than
    ``match_tol_px`` or after ``match_iterations``.
 5. The filter's state is reset to the affine part of the matched contour, and the
    perspective remainder is carried to the next prediction.
 
-Beyond the paper: corners inside the target, followed by Lucas-Kanade (an optional
+Beyond the paper: corners inside the target (only those stronger than the image's
+noise could make: a plain target has none), followed by Lucas-Kanade (an optional
 forward-backward check), give a homography (USAC) that is a measurement of the
 shape vector between steps 1 and 2 (phase correlation of the target's
 surroundings stands in when too few points survive), and they join step 4 as
@@ -72,6 +75,7 @@ class ShapeTrackerConfig:
     match_iterations: int = 10
     match_half_length_px: float = 4.0
     match_tol_px: float = 0.1
+    match_max_std_px: float = 0.5
     match_reuse_edges: bool = True
     tukey_c: float = 4.685
     min_valid_fraction: float = 0.25
@@ -80,6 +84,7 @@ class ShapeTrackerConfig:
     max_points: int = 80
     point_min_distance_px: float = 8.0
     point_erode_px: int = 6
+    point_min_noise_ratio: float = 2.0
     point_fb_px: float = 0.0
     flow_margin_px: float = 24.0
     flow_window_px: int = 13
@@ -96,6 +101,22 @@ class ShapeTrackerConfig:
     coarse_margin_px: float = 40.0
     coarse_sigma_px: float = 1.5
     coarse_min_response: float = 0.08
+
+
+#: 99.9th percentile of OpenCV's corner response (cornerMinEigenVal, 3x3 block, 3x3
+#: Sobel) on pure Gaussian noise of unit standard deviation (gray levels), measured on
+#: 300x300 noise images at sigma 1, 1.5 and 3: 2.8e-5 sigma^2
+NOISE_MIN_EIG_P999 = 2.8e-5
+
+_LAPLACE_3x3 = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+
+
+def noise_sigma(gray):
+    """Robust estimate of an image's noise standard deviation, gray levels: the median
+    absolute response of Immerkaer's 3x3 operator (gain 6 on white noise) as a Gaussian's
+    sigma, so that edges and texture, which touch few pixels, do not count."""
+    r = cv2.filter2D(gray.astype(np.float32), -1, _LAPLACE_3x3)[1:-1, 1:-1]
+    return float(1.4826 * np.median(np.abs(r)) / 6.0) if r.size else 0.0
 
 
 # the points' homography measures the whole current shape vector X_k of the state
@@ -239,9 +260,9 @@ class ShapeTracker:
             nis, dof = self._robust_update(z[valid], H[valid])
         t3 = time.perf_counter()
         timings["update_ms"] = 1e3 * (t3 - t2)
-        iterations, inliers = 0, 0.0
+        iterations, inliers, constrained = 0, 0.0, 0
         if enough:
-            H_img, iterations, inliers, matched = self._match(
+            H_img, iterations, inliers, matched, constrained = self._match(
                 gray, self._affine_increment(self.kf.x[:6], x_prev) @ self.H,
                 edges if self.cfg.match_reuse_edges else None)
             self._reset_state(matched)
@@ -258,6 +279,7 @@ class ShapeTracker:
         return TrackStep(
             contour_px=apply_homography(self.H, self.contour0), homography=self.H.copy(),
             status=LOST if self.lost else TRACKING, iterations=iterations,
+            constrained=constrained,
             covariance=self.kf.P[:6, :6].copy(), nis=nis, dof=dof, timings_ms=timings)
 
     def shape_error(self, true_contour_px, step):
@@ -341,7 +363,16 @@ class ShapeTracker:
         mask = cv2.erode(mask, np.ones((k, k), np.uint8))
         for q in self.pt_cur - [x0, y0]:  # keep away from the points already tracked
             cv2.circle(mask, (round(q[0]), round(q[1])), round(c.point_min_distance_px), 0, -1)
-        found = cv2.goodFeaturesToTrack(g8, need, 0.01, c.point_min_distance_px, mask=mask)
+        # corners that sensor noise alone could make are not texture (a plain disc has
+        # only those): the weakest corner kept is point_min_noise_ratio times the 99.9th
+        # percentile of what noise gives (goodFeaturesToTrack's quality is only relative)
+        response = cv2.cornerMinEigenVal(g8, 3, 3)
+        strongest = float(response[mask > 0].max()) if mask.any() else 0.0
+        floor = c.point_min_noise_ratio * NOISE_MIN_EIG_P999 * noise_sigma(g8) ** 2
+        if strongest <= floor:
+            return
+        found = cv2.goodFeaturesToTrack(g8, need, max(0.01, floor / strongest),
+                                        c.point_min_distance_px, mask=mask)
         if found is None:
             return
         found = found + np.array([x0, y0], np.float32)
@@ -451,7 +482,9 @@ class ShapeTracker:
 
     def _match(self, gray, H0, edges=None):
         """Perspective refinement (module doc, step 4): returns ``(H, iterations, inliers,
-        matched)``, ``matched`` (M, 2) px the template mapped by ``H``.
+        matched, constrained)``, ``matched`` (M, 2) px the template mapped by ``H``,
+        ``constrained`` the number of the homography's 8 directions the last step could
+        see (:func:`robust.constrained_step`; the others stay at the prediction).
 
         ``edges`` (M, 2) px, the edge points the measurement step found (NaN: none),
         stand in for the first iteration's search: their offsets along the new normals,
@@ -467,6 +500,7 @@ class ShapeTracker:
         res = np.zeros((0, 2))
         inliers = 0.0
         it = 0
+        constrained = 0
         for it in range(1, c.match_iterations + 1):
             normals = self._normals(pts)
             if it == 1 and edges is not None:
@@ -477,7 +511,7 @@ class ShapeTracker:
                                                     self.polarity, templates=self.profiles,
                                                     log_ratios=self.log_ratios)
             if np.count_nonzero(np.isfinite(offset)) < c.min_valid_fraction * len(offset):
-                return H0, it, 0.0, pts
+                return H0, it, 0.0, pts, constrained
             if use_points:
                 res = self.pt_cur - apply_homography(H0, self.pt_template)
             # edge rows with Tukey weights (MAD scale, >= 0.3 px); interior points as two
@@ -485,8 +519,12 @@ class ShapeTracker:
             A, b, inliers = robust.matching_system(
                 Hn, self._ps, normals, offset, Td[0, 0], c.tukey_c, 0.3, pp, res,
                 c.point_weight, 0.5)
-            A[np.diag_indices(8)] += 1e-9
-            Hn.flat[:8] += np.linalg.solve(A, b)
+            # the edges' own noise decides what they constrain (the residuals' spread
+            # would count the misalignment being removed as noise)
+            step, constrained = robust.constrained_step(
+                A, b, robust.displacement_metric(Hn, self._ps), c.measurement_sigma_px,
+                c.match_max_std_px)
+            Hn.flat[:8] += step
             Hn /= Hn[2, 2]
             H0 = Td_inv @ Hn @ self._Ts
             H0 /= H0[2, 2]
@@ -495,7 +533,7 @@ class ShapeTracker:
             pts = moved_pts
             if moved < c.match_tol_px:
                 break
-        return H0, it, inliers, pts
+        return H0, it, inliers, pts, constrained
 
     def _shape_of(self, contour):
         """Shape vector (6,) of the least-squares affine fit of the template to ``contour``

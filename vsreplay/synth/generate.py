@@ -90,6 +90,7 @@ def dataset_manifest(session, reference_truth, first_row, frames, fps=None):
             "corners_obj_m": None if g.corners_obj is None else g.corners_obj.tolist(),
             "points_obj_m": None if g.points_obj is None else g.points_obj.tolist(),
             "point_radius_m": g.point_radius,
+            "symmetry": g.symmetry,
         },
         "reference": {"image": "reference.png", "cam2world": seq.desired.tolist(),
                       "contour": "contours/reference_uv.npy",

@@ -78,6 +78,21 @@ def bspline_outline(control_points, n=1200):
     return spline(np.linspace(0.0, K, n, endpoint=False))
 
 
+def ellipse_outline(a, b, n=1200):
+    """Points on the ellipse of semi-axes ``a`` (x) and ``b`` (y), m, centred on the origin.
+
+    Returns
+    -------
+    outline : ndarray, shape (n, 2), float64, m
+        Uniform in the angle parameter (``sample_closed_polygon`` makes it uniform in
+        arc length), counter-clockwise from ``(a, 0)``.
+    """
+    if not (a > 0 and b > 0):
+        raise ValueError(f"semi-axes: expected two positive lengths, got ({a}, {b})")
+    phi = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    return np.column_stack([a * np.cos(phi), b * np.sin(phi)])
+
+
 def is_simple(outline):
     """Whether a closed polygon (N, 2) has no self-intersections (O(N^2) segment test)."""
     P = _check.points(outline, 2, "outline")

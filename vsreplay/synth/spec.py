@@ -112,9 +112,27 @@ class Stereo(_Model):
     baseline_m: Positive
 
 
+class Backing(_Model):
+    """A plain box that a planar target is printed on (a box face, a board), centred
+    ``offset_m`` from the target's origin: its front face ``gap_m`` behind the target's
+    plane, ``depth_m`` deep, one flat ``color``."""
+
+    size_m: tuple[Positive, Positive]
+    depth_m: Positive = 0.05
+    gap_m: Annotated[float, Field(ge=0.0001, le=0.01)] = 0.0003
+    offset_m: Vec2 = (0.0, 0.0)
+    color: Color = (0.1, 0.1, 0.11)
+
+
 class _PlanarTarget(_Model):
+    """What every planar target has: outline samples, texture resolution, and optionally
+    one flat ``color`` instead of its texture (a textureless target: a painted disc, a
+    plain card, a leaf's silhouette) and a ``backing`` box it is printed on."""
+
     contour_samples: Annotated[int, Field(ge=16, le=limits.MAX_CONTOUR_SAMPLES)] = 1024
     texture_px: Annotated[int, Field(ge=32, le=4096)] = 1024
+    color: Color | None = None
+    backing: Backing | None = None
 
 
 class BookTarget(_PlanarTarget):
@@ -154,6 +172,16 @@ class BSplineTarget(_PlanarTarget):
     texture: Literal["stripes", "checker", "solid", "blobs", "text"] = "blobs"
 
 
+class EllipseTarget(_PlanarTarget):
+    """An ellipse (a disc when both semi-axes are equal): semi-axes along the object's x
+    and y before a rotation of ``rotation_deg`` about its normal."""
+
+    kind: Literal["ellipse"]
+    semi_axes_m: tuple[Positive, Positive] = (0.05, 0.05)
+    rotation_deg: float = 0.0
+    texture: Literal["stripes", "checker", "solid", "blobs", "text"] = "blobs"
+
+
 class TetrahedronTarget(_Model):
     """Four dots at the vertices of a tetrahedron (Cervera et al.), centred on the origin."""
 
@@ -174,7 +202,8 @@ class SquareTarget(_Model):
 
 
 Target = Annotated[
-    BookTarget | LeafTarget | PolygonTarget | BSplineTarget | TetrahedronTarget | SquareTarget,
+    BookTarget | LeafTarget | PolygonTarget | BSplineTarget | EllipseTarget | TetrahedronTarget
+    | SquareTarget,
     Field(discriminator="kind"),
 ]
 
@@ -383,8 +412,8 @@ class ScenarioSpec(_Model):
 
     @property
     def is_planar(self):
-        """Whether the target is a planar outline (book, leaf, polygon, B-spline)."""
-        return self.target.kind in ("book", "leaf", "polygon", "bspline")
+        """Whether the target is a planar outline (book, leaf, polygon, B-spline, ellipse)."""
+        return self.target.kind in ("book", "leaf", "polygon", "bspline", "ellipse")
 
     def resolved(self):
         """The spec as plain data with every default filled in (JSON-serialisable)."""
@@ -398,7 +427,7 @@ def _format_error(err, source):
     first = err.errors()[0]
     loc = ".".join(str(p) for p in first["loc"] if not str(p).startswith("function-after"))
     loc = ".".join(p for p in loc.split(".") if p not in (
-        "book", "leaf", "polygon", "bspline", "tetrahedron", "square5",
+        "book", "leaf", "polygon", "bspline", "ellipse", "tetrahedron", "square5",
         "geodesic", "keyframes", "random", "tum")) or "(top level)"
     kind = first["type"]
     last = first["loc"][-1] if first["loc"] else None

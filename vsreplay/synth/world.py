@@ -53,6 +53,9 @@ class TargetGeometry:
         Centres of the dots of point targets.
     point_radius : float
         Dot radius, m (0 without dots).
+    symmetry : {"rotation"} or None
+        ``"rotation"``: the outline is a circle, the same turned by any angle about its
+        centre (its rotation in its plane is unobservable in any image).
     """
 
     kind: str
@@ -60,6 +63,7 @@ class TargetGeometry:
     corners_obj: np.ndarray | None
     points_obj: np.ndarray | None
     point_radius: float = 0.0
+    symmetry: str | None = None
 
     @property
     def planar(self):
@@ -90,6 +94,7 @@ def _texture_size(extent_xy, longest_px):
 
 def _planar_target(spec, rng, textured=True):
     t = spec.target
+    textured = textured and t.color is None  # a flat colour replaces the texture
     rotation = 0.0
     corners = None
     if t.kind == "book":
@@ -104,6 +109,11 @@ def _planar_target(spec, rng, textured=True):
         ext = outline.max(axis=0) - outline.min(axis=0)
         texture = textures.leaf_texture(rng, *_texture_size(ext, t.texture_px)) \
             if textured else None
+    elif t.kind == "ellipse":
+        outline = shapes.ellipse_outline(*t.semi_axes_m, n=max(720, t.contour_samples))
+        rotation = np.deg2rad(t.rotation_deg)
+        texture = textures.pattern_texture(rng, t.texture, *_texture_size(
+            2 * np.asarray(t.semi_axes_m), t.texture_px)) if textured else None
     else:
         if t.kind == "polygon":
             outline = np.asarray(t.vertices_m, dtype=np.float64)
@@ -123,11 +133,24 @@ def _planar_target(spec, rng, textured=True):
     c, s = np.cos(rotation), np.sin(rotation)
     R2 = np.array([[c, -s], [s, c]])
     V[:, :2] = V[:, :2] @ R2.T
-    obj = SceneObject("target", "target", V, F, uv, Surface(texture=texture))
+    surface = Surface(texture=texture) if t.color is None else Surface(color=tuple(t.color))
+    objs = [SceneObject("target", "target", V, F, uv if t.color is None else None, surface)]
+    if t.backing is not None:
+        objs.append(_backing(t.backing))
     contour = _lift(shapes.sample_closed_polygon(V[:, :2], t.contour_samples))
+    circle = t.kind == "ellipse" and t.semi_axes_m[0] == t.semi_axes_m[1]
     geom = TargetGeometry(t.kind, contour, None if corners is None else _lift(corners @ R2.T),
-                          None)
-    return [obj], geom
+                          None, symmetry="rotation" if circle else None)
+    return objs, geom
+
+
+def _backing(b):
+    """The plain box a target is printed on: front face ``gap_m`` behind the target plane
+    (role "support": it lies behind the target and never hides it)."""
+    V, F, _uv = shapes.box_mesh((*b.size_m, b.depth_m))
+    centre = (*b.offset_m, b.gap_m + b.depth_m / 2.0)
+    return SceneObject("backing", "support", V, F, None, Surface(color=tuple(b.color)),
+                       _pose(centre))
 
 
 def _point_target(spec):
@@ -344,9 +367,13 @@ def build_world(spec):
     if spec.clutter.support:
         z_front = geom.points_obj[:, 2].max() + geom.point_radius if geom.points_obj is not None \
             else 0.0
+        backing = getattr(spec.target, "backing", None)
+        if backing is not None:
+            z_front = backing.gap_m + backing.depth_m
         if spec.clutter.support_depth_m <= z_front:
+            what = "the target and its backing" if backing is not None else "the target"
             raise SpecError(f"clutter.support_depth_m = {spec.clutter.support_depth_m}: the "
-                            f"support must lie behind the target (z > {z_front:.4f} m)")
+                            f"support must lie behind {what} (z > {z_front:.4f} m)")
         objs.append(_support(spec, crng))
     objs += _distractors(spec, crng, geom)
     objs += _casters(spec)
