@@ -212,12 +212,11 @@ def test_a_square_with_a_side_hidden_leaves_its_corners_free_along_the_sides():
     A3, _, rows3 = _system(pts, normals, ~hidden)
     step3, k3 = robust.constrained_step(A3, rows3.T @ r[~hidden], M, 0.3, 0.5)
     assert k3 == 6  # three lines fix six of the eight parameters
-    # the step has nothing along the two free directions (scipy's generalised
-    # eigenvectors, M-orthonormal, as the independent reference)
-    import scipy.linalg
-
-    lam, V = scipy.linalg.eigh(A3, M)
-    free = V[:, lam <= (0.3 / 0.5) ** 2]
+    # the step has nothing along the two free directions (the generalised eigenvectors
+    # by hand, through M's Cholesky factor, M-orthonormal, as the reference)
+    Li = np.linalg.inv(np.linalg.cholesky(M))
+    lam, U = np.linalg.eigh(Li @ A3 @ Li.T)
+    free = (Li.T @ U)[:, lam <= (0.3 / 0.5) ** 2]
     assert free.shape[1] == 2
     assert np.abs(free.T @ M @ step3).max() < 1e-9 * np.sqrt(step3 @ M @ step3)
 

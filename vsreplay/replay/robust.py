@@ -9,6 +9,7 @@ normals in another (:func:`curve_normals`).
 
 import numba
 import numpy as np
+import scipy.linalg
 
 MAD_TO_SIGMA = 1.4826  # sigma of a Gaussian per median absolute deviation
 
@@ -189,10 +190,7 @@ def constrained_step(A, b, metric, scale_px, max_std_px):
     constrained : int
         Number of directions kept, 0 to 8.
     """
-    L = np.linalg.cholesky(metric)
-    Li = np.linalg.inv(L)
-    lam, U = np.linalg.eigh(Li @ A @ Li.T)
-    V = Li.T @ U  # A V = M V diag(lam), V^T M V = I
+    lam, V = scipy.linalg.eigh(A, metric)  # A V = M V diag(lam), V^T M V = I
     keep = lam > (scale_px / max_std_px) ** 2
     Vk = V[:, keep]
     return Vk @ ((Vk.T @ b) / lam[keep]), int(keep.sum())
