@@ -179,7 +179,7 @@ def test_a_conic_constrains_five_directions_of_the_homography():
     A, M, rows = _system(pts, n)
     rng = np.random.default_rng(0)
     b = rows.T @ rng.normal(0, 0.3, len(rows))
-    step, k = robust.constrained_step(A, b, M, 0.3, 0.5)
+    step, k, _ = robust.constrained_step(A, b, M, 0.3, 0.5)
     assert k == 5  # the 3 homographies that map a conic onto itself are left alone
     # the step lies in the span the rows see: it does not move any sample along the curve
     # more than the least-squares fit on the constrained part asks
@@ -203,14 +203,14 @@ def test_a_square_with_a_side_hidden_leaves_its_corners_free_along_the_sides():
     A, M, rows = _system(pts, normals)
     rng = np.random.default_rng(1)
     r = rng.normal(0, 0.3, len(rows)) * 0.01
-    step, k = robust.constrained_step(A, rows.T @ r, M, 0.3, 0.5)
+    step, k, _ = robust.constrained_step(A, rows.T @ r, M, 0.3, 0.5)
     assert k == 8
     # all constrained: the truncated step is the least-squares step
     np.testing.assert_allclose(step, np.linalg.lstsq(rows, r, rcond=None)[0], rtol=1e-8,
                                atol=1e-12)
     hidden = np.arange(len(pts)) >= 96  # the left side has no edge rows
     A3, _, rows3 = _system(pts, normals, ~hidden)
-    step3, k3 = robust.constrained_step(A3, rows3.T @ r[~hidden], M, 0.3, 0.5)
+    step3, k3, _ = robust.constrained_step(A3, rows3.T @ r[~hidden], M, 0.3, 0.5)
     assert k3 == 6  # three lines fix six of the eight parameters
     # the step has nothing along the two free directions (the generalised eigenvectors
     # by hand, through M's Cholesky factor, M-orthonormal, as the reference)
@@ -226,8 +226,8 @@ def test_the_constrained_count_scales_with_the_noise_it_is_told():
     A, M, _rows = _system(pts, normals)
     b = np.zeros(8)
     # at a noise of 10 px the weakest directions cannot be pinned to 0.5 px any more
-    _, k_quiet = robust.constrained_step(A, b, M, 0.3, 0.5)
-    _, k_loud = robust.constrained_step(A, b, M, 10.0, 0.5)
+    _, k_quiet, _ = robust.constrained_step(A, b, M, 0.3, 0.5)
+    _, k_loud, _ = robust.constrained_step(A, b, M, 10.0, 0.5)
     lam = np.linalg.eigvalsh(np.linalg.inv(np.linalg.cholesky(M)) @ A
                              @ np.linalg.inv(np.linalg.cholesky(M)).T)
     assert k_quiet == 8 and k_loud == int(np.sum(lam > (10.0 / 0.5) ** 2)) < 8
@@ -249,6 +249,13 @@ def test_the_alignment_error_of_a_disc_is_its_distance_to_the_curve():
     assert metrics.alignment_error(bigger, truth, flags, symmetric=True) == pytest.approx(
         1.0, abs=1e-3)
     assert metrics.alignment_error(None, truth, flags, symmetric=True) == np.inf
+    # a quarter of the rim hidden; the tracked samples whose true twins are visible have
+    # slid 30 deg, some of them onto the hidden arc, where they still lie on the rim
+    hidden = flags.copy()
+    hidden[:90] = 1
+    assert metrics.alignment_error(turned, truth, hidden, symmetric=True) < 1e-9
+    # the visible curve alone would put those ~30 samples up to 25 px off
+    assert metrics.contour_to_curve_error(turned[hidden == 0], truth, hidden) > 1.0
 
 
 def _gap_change(contour, initial):
@@ -279,3 +286,113 @@ def test_a_plain_disc_on_a_box_is_tracked_without_sliding(tmp_path):
     # perspective alone changes the gaps of 128 samples around the rim by up to ~30 %
     # here; a contour that slides bunches them by factors (the issue: 1 to 146 deg)
     assert change < np.log(1.6)
+
+
+def _square_fields(pts):
+    """Displacement fields (2K, 2) that move only the left side's samples along x:
+    uniformly, and in proportion to y (the two directions a hidden left side leaves)."""
+    left = np.isclose(pts[:, 0], 100.0)
+    k = len(pts)
+    f = np.zeros((2 * k, 2))
+    f[:k, 0] = left
+    f[:k, 1] = left * (pts[:, 1] - 150.0) / 50.0
+    return f
+
+
+def test_the_similarity_completion_moves_a_hidden_side_with_the_rest():
+    pts, _ = _square()
+    # the true motion since the last frame: a similarity (turn 2 deg, scale 1.03, shift)
+    a, s = np.deg2rad(2.0), 1.03
+    R = s * np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    truth = (pts - 150.0) @ R.T + 150.0 + [4.0, -2.5]
+    fields = _square_fields(pts)
+    c_true = np.array([3.0, -1.5])
+    # where the constrained step put the samples: the left side off by the free fields
+    moved = truth - (fields @ c_true).reshape(2, -1).T
+    coef = robust.similarity_completion(moved, pts, fields)
+    np.testing.assert_allclose(coef, c_true, atol=1e-9)  # px
+    # a free direction that is itself a similarity (a disc turning) is not touched
+    turn = np.concatenate([-(pts[:, 1] - 150.0), pts[:, 0] - 150.0])[:, None]
+    rng = np.random.default_rng(3)
+    assert abs(robust.similarity_completion(moved + rng.normal(0, 0.5, moved.shape), pts,
+                                            turn)[0]) < 1e-9
+
+
+def test_the_free_directions_returned_are_the_unconstrained_eigenvectors():
+    pts, normals = _square()
+    hidden = np.arange(len(pts)) >= 96
+    A3, M, _ = _system(pts, normals, ~hidden)
+    _, k3, free = robust.constrained_step(A3, np.zeros(8), M, 0.3, 0.5)
+    assert free.shape == (8, 8 - k3) == (8, 2)
+    np.testing.assert_allclose(free.T @ M @ free, np.eye(2), atol=1e-9)  # M-orthonormal
+    # the edge rows barely see them: their std is beyond 0.5 px of RMS displacement
+    assert np.all(np.diag(free.T @ A3 @ free) <= (0.3 / 0.5) ** 2)
+
+
+def _occluded_card_frames(n, rng):
+    """A plain grey square card (side 120 px) on a bright background, with a dark card
+    lying over its left side and moving with it; the pair turns, scales and shifts
+    smoothly. Returns (images, true corner quadrilaterals (n, 4, 2) px)."""
+    images, quads = [], []
+    base = np.array([[-60.0, -60.0], [60.0, -60.0], [60.0, 60.0], [-60.0, 60.0]])
+    cover = np.array([[-110.0, -90.0], [-45.0, -90.0], [-45.0, 90.0], [-110.0, 90.0]])
+    for k in range(n):
+        a = np.deg2rad(6.0 * np.sin(0.07 * k))
+        s = 1.0 + 0.15 * np.sin(0.05 * k)
+        R = s * np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        t = np.array([200.0 + 40.0 * np.sin(0.04 * k), 150.0 + 15.0 * np.sin(0.06 * k)])
+        img = np.full((300, 400), 200.0)
+        quad = base @ R.T + t
+        cv2.fillPoly(img, [np.round(quad * 16).astype(np.int32)], 110.0, cv2.LINE_AA, 4)
+        cv2.fillPoly(img, [np.round((cover @ R.T + t) * 16).astype(np.int32)], 35.0,
+                     cv2.LINE_AA, 4)
+        images.append(np.clip(img + rng.normal(0, 1.5, img.shape), 0, 255).astype(np.uint8))
+        quads.append(quad)
+    return images, np.array(quads)
+
+
+def _quad_samples(quad, n_side=32):
+    t = (np.arange(n_side) / n_side)[:, None]
+    return np.vstack([quad[i] + t * (quad[(i + 1) % 4] - quad[i]) for i in range(4)])
+
+
+def test_a_plain_card_with_a_hidden_side_keeps_its_shape():
+    """Issue 10, item 2: a polygon with one side hidden keeps its shape. The left side is
+    under the dark card for the whole run; the tracked top and bottom samples must stay
+    where they belong (no sliding as the card turns, scales and moves)."""
+    rng = np.random.default_rng(11)
+    images, quads = _occluded_card_frames(60, rng)
+    tracker = ShapeTracker()
+    tracker.init(images[0], _quad_samples(quads[0]))
+    worst = 0.0
+    for k in range(1, len(images)):
+        step = tracker.track(images[k])
+        assert step.status == "tracking"
+        assert step.constrained == 6  # the left side's two directions are free
+        truth = _quad_samples(quads[k])
+        visible = truth[:, 0] > quads[k][:, 0].min() + 20  # right of the dark card's edge
+        worst = max(worst, float(np.mean(np.linalg.norm(
+            step.contour_px[visible] - truth[visible], axis=1))))
+    # held at the filter's prediction instead (no similarity completion), the hidden side
+    # lagged, drifted and then locked onto the dark card's edge: 5.5 px
+    assert worst < 1.6  # px
+
+
+def test_points_on_a_shadow_do_not_carry_a_plain_card_off_in_a_jerk(tmp_path):
+    """card-plain-shadows at 640x480: the only corners on the plain card are on the rod
+    shadow's stair-stepped edges; in the camera's jerks (9-10 px in a frame) they slide
+    along the shadow. Without the edge-support recheck of their motion (phase
+    correlation of the surroundings tried too, the better-supported kept) the seed
+    tracker failed 5 times in these 120 frames."""
+    from vsreplay.dataset import open_dataset
+    from vsreplay.replay.runner import run_tracker
+    from vsreplay.replay.scoring import frame_table
+    from vsreplay.synth.generate import generate, with_image_size
+
+    spec, path = load_scenario("card-plain-shadows")
+    ds = open_dataset(generate(with_image_size(spec, 640, 480), tmp_path / "d",
+                               base_dir=path.parent))
+    rows, contours = run_tracker(ShapeTracker, ds)
+    df = frame_table(ds, rows, contours)
+    assert not df["failure"].any()
+    assert df["alignment_error_px"].max() < 3.0  # px

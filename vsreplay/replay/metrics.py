@@ -37,8 +37,8 @@ def alignment_error(contour, truth_uv, flags, symmetric=False):
     """Mean distance (px) of each visible tracked sample to the true position of the same
     sample (``flags == 0``: visible); with ``symmetric`` (a disc, whose images do not show
     which point of its rim is which: the homographies that map a conic onto itself are a
-    3-parameter family), to the visible true curve instead
-    (:func:`contour_to_curve_error`).
+    3-parameter family), to the true curve instead, hidden parts included (a sample that
+    slid along the rim behind an occluder is still on it; :func:`contour_to_curve_error`).
 
     Returns inf without a usable contour (None, of another shape, not finite) or with
     fewer than 2 visible samples (the replay protocol counts that as a failure)."""
@@ -48,8 +48,8 @@ def alignment_error(contour, truth_uv, flags, symmetric=False):
         return np.inf
     contour = np.asarray(contour, dtype=np.float64)
     truth_uv = np.asarray(truth_uv, dtype=np.float64)
-    if symmetric:
-        return contour_to_curve_error(contour[vis], truth_uv, flags)
+    if symmetric:  # the whole true curve: a sample may slide along it behind an occluder
+        return contour_to_curve_error(contour[vis], truth_uv)
     return float(np.mean(np.linalg.norm(contour[vis] - truth_uv[vis], axis=1)))
 
 

@@ -189,8 +189,77 @@ def constrained_step(A, b, metric, scale_px, max_std_px):
     step : ndarray, (8,)
     constrained : int
         Number of directions kept, 0 to 8.
+    free : ndarray, (8, 8 - constrained)
+        The directions left at the prediction (``free^T M free = I``).
     """
     lam, V = scipy.linalg.eigh(A, metric)  # A V = M V diag(lam), V^T M V = I
     keep = lam > (scale_px / max_std_px) ** 2
     Vk = V[:, keep]
-    return Vk @ ((Vk.T @ b) / lam[keep]), int(keep.sum())
+    return Vk @ ((Vk.T @ b) / lam[keep]), int(keep.sum()), V[:, ~keep]
+
+
+def similarity_completion(moved, previous, free_rows, info=None, gradient=None,
+                          weight=1.0):
+    """Coefficients of the free directions that make a contour's frame-to-frame motion as
+    much like a similarity as they can, against what the data still say about them.
+
+    What the image leaves free (a hidden side) has too little measurement; holding it at
+    the prediction lets it lag or drift as the target moves (a card's hidden side stays
+    put while the card translates, and the velocity the filter then learns carries it
+    off). The prior used instead: the unseen part moves the way the seen part does, as
+    a rigid scaled motion. The coefficients ``c`` minimise
+
+        c^T info c - 2 gradient^T c + weight / K * |Q (d0 + free_rows c)|^2
+
+    with ``d0`` the samples' displacement since the last frame and ``Q`` the projector
+    off the similarities of the last frame's samples (translation, rotation, uniform
+    scale about their centroid): the data's weak information (the normal matrix and
+    gradient along the free directions; none by default) against the prior, which costs
+    ``weight`` per unit of RMS non-similar displacement. Directions that neither sees (a
+    disc turning about its centre) are not moved (minimum-norm solution).
+
+    Parameters
+    ----------
+    moved : ndarray, (K, 2)
+        The contour samples where the constrained step put them.
+    previous : ndarray, (K, 2)
+        The same samples in the last frame (same units).
+    free_rows : ndarray, (2K, F)
+        Displacement of the samples (x rows, then y rows) per unit of each free direction.
+    info : ndarray, (F, F), optional
+        The data's normal matrix along the free directions (default: none).
+    gradient : ndarray, (F,), optional
+        The data's gradient ``free^T b`` along them (default: none).
+    weight : float
+        The prior's weight per unit of mean squared non-similar displacement.
+
+    Returns
+    -------
+    ndarray, (F,)
+        Coefficients to add along the free directions.
+    """
+    k, f = len(previous), free_rows.shape[1]
+    centred = previous - previous.mean(axis=0)
+    ones, zeros = np.ones(k), np.zeros(k)
+    S = np.column_stack([np.concatenate([ones, zeros]), np.concatenate([zeros, ones]),
+                         np.concatenate([centred[:, 0], centred[:, 1]]),
+                         np.concatenate([-centred[:, 1], centred[:, 0]])])  # (2K, 4)
+    Q, _ = np.linalg.qr(S)
+
+    def off_similarity(M):
+        return M - Q @ (Q.T @ M)
+
+    d0 = (moved - previous).T.ravel()
+    norms = np.maximum(np.linalg.norm(free_rows, axis=0), 1e-300)
+    F = off_similarity(free_rows / norms)  # unit columns: the scale is each column's own
+    N = (weight / k) * (F.T @ F)
+    rhs = -(weight / k) * (F.T @ off_similarity(d0))
+    if info is not None:
+        N = N + info / np.outer(norms, norms)
+        rhs = rhs + gradient / norms
+    lam, V = np.linalg.eigh(N)
+    # directions neither the prior nor the data sees (under 1e-12 of the prior's weight
+    # for a unit move): left alone
+    keep = lam > 1e-12 * weight / k
+    coef = V[:, keep] @ ((V[:, keep].T @ rhs) / lam[keep]) if f else np.zeros(0)
+    return coef / norms

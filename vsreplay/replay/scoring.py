@@ -126,8 +126,9 @@ def frame_table(ds, rows, contours):
         c = contours[k]
         if r["event"] != "skip" and np.all(np.isfinite(c)):
             vis = flags[k] == 0
-            rec["contour_error_px"] = metrics.contour_to_curve_error(c[vis], uv[k], flags[k]) \
-                if vis.sum() > 1 else np.nan
+            # (a disc's samples slide along its rim, behind an occluder too: to all of it)
+            rec["contour_error_px"] = metrics.contour_to_curve_error(
+                c[vis], uv[k], None if symmetric else flags[k]) if vis.sum() > 1 else np.nan
             # a disc's rim carries no correspondence: its alignment is to the curve
             rec["alignment_error_px"] = rec["contour_error_px"] if symmetric else float(
                 np.mean(np.linalg.norm(c[vis] - uv[k][vis], axis=1))) if vis.any() else np.nan

@@ -17,8 +17,13 @@ Per frame:
    coordinates (ERRATA 2), with Tukey IRLS weights so that clutter, shadow and
    occluder edges do not drag the fit; each step moves only along the directions the
    image constrains (:func:`robust.constrained_step`: a disc fixes 5 of the 8, a
-   polygon with a side hidden 6), the others stay at the prediction. The first step
-   uses the edges step 2 found (``match_reuse_edges``); it stops when no sample moves by more than
+   polygon with a side hidden 6). Of the others, those that move the curve where it is
+   hidden are set so that the contour's motion since the last frame is the most
+   similarity-like, against what little the data say about them
+   (:func:`robust.similarity_completion`: a hidden side moves with the rest instead of
+   lagging), and those that only slide samples along the curve (a disc turning) stay at
+   the prediction. The first step uses the edges step 2 found (``match_reuse_edges``);
+   it stops when no sample moves by more than
    ``match_tol_px`` or after ``match_iterations``.
 5. The filter's state is reset to the affine part of the matched contour, and the
    perspective remainder is carried to the next prediction.
@@ -27,7 +32,10 @@ Beyond the paper: corners inside the target (only those stronger than the image'
 noise could make: a plain target has none), followed by Lucas-Kanade (an optional
 forward-backward check), give a homography (USAC) that is a measurement of the
 shape vector between steps 1 and 2 (phase correlation of the target's
-surroundings stands in when too few points survive), and they join step 4 as
+surroundings stands in when too few points survive, or when the points' motion leaves
+under 60 % of the outline's edges of the last frame in reach and the surroundings'
+motion leaves more: points on a shadow's edge slide along it in a jerk; that motion
+is only kept where the target's edges agree with it), and they join step 4 as
 low-weight point rows, which pin the parameters that the visible edges leave free
 when part of the outline is hidden.
 
@@ -42,6 +50,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import scipy.linalg
 
 from vsreplay.geometry.homography import apply_homography
 from vsreplay.geometry.polygon import resample_closed
@@ -76,6 +85,7 @@ class ShapeTrackerConfig:
     match_half_length_px: float = 4.0
     match_tol_px: float = 0.1
     match_max_std_px: float = 0.5
+    match_free_normal_share: float = 0.05
     match_reuse_edges: bool = True
     tukey_c: float = 4.685
     min_valid_fraction: float = 0.25
@@ -101,6 +111,7 @@ class ShapeTrackerConfig:
     coarse_margin_px: float = 40.0
     coarse_sigma_px: float = 1.5
     coarse_min_response: float = 0.08
+    coarse_recheck_fraction: float = 0.6
 
 
 #: 99.9th percentile of OpenCV's corner response (cornerMinEigenVal, 3x3 block, 3x3
@@ -207,6 +218,7 @@ class ShapeTracker:
                      * 2)
         self.kf = kalman.KalmanFilter(np.zeros(12), P0, self.F, self.Q)
         self.lost = False
+        self._support = len(self.template)  # normals that found an edge in the last match
         self._prev_g8 = self._g8
         self.pt_template = np.zeros((0, 2))
         self.pt_cur = np.zeros((0, 2))
@@ -243,7 +255,10 @@ class ShapeTracker:
         x_prev = self.kf.x[:6].copy()
         self.kf.predict()
         if self.cfg.points and self._flow_points(x_prev):
+            predicted = self.kf.x.copy(), self.kf.P.copy()
             self._points_update()
+            if self.cfg.coarse_motion:
+                self._recheck_points(gray, x_prev, predicted)
         elif self.cfg.coarse_motion:
             self._coarse_update(gray, x_prev)
         self._prev_g8 = self._g8
@@ -264,7 +279,7 @@ class ShapeTracker:
         if enough:
             H_img, iterations, inliers, matched, constrained = self._match(
                 gray, self._affine_increment(self.kf.x[:6], x_prev) @ self.H,
-                edges if self.cfg.match_reuse_edges else None)
+                edges if self.cfg.match_reuse_edges else None, self.H)
             self._reset_state(matched)
             self.H = H_img
             if self.cfg.points:
@@ -446,29 +461,65 @@ class ShapeTracker:
         if len(self.pt_cur) < self.cfg.point_refill_fraction * self.cfg.max_points:
             self._detect_points(gray, H)
 
-    def _coarse_update(self, gray, x_prev):
+    def _coarse_update(self, gray, x_prev, baseline=None):
         """Image motion of the target's neighbourhood since the last frame, by phase
         correlation at ``coarse_scale``, as a measurement of the translation (beyond
-        the paper: it keeps erratic hand-held and fast motion inside the search lines)."""
+        the paper: it keeps erratic hand-held and fast motion inside the search lines).
+        Applied only when at least ``baseline`` normals (default: as many as at the
+        prediction) find an edge at the moved contour; returns whether it was."""
         c = self.cfg
         pts, _ = self._contour(x_prev, x_prev)
         h, w = gray.shape
         x0, y0 = np.maximum(pts.min(axis=0) - c.coarse_margin_px, 0).astype(int)
         x1, y1 = np.minimum(pts.max(axis=0) + c.coarse_margin_px, [w, h]).astype(int)
         if x1 - x0 < 32 or y1 - y0 < 32:
-            return
+            return False
         a, b = (cv2.resize(g[y0:y1, x0:x1].astype(np.float32), None, fx=c.coarse_scale,
                            fy=c.coarse_scale, interpolation=cv2.INTER_AREA)
                 for g in (self._prev_g8, gray))
         win = cv2.createHanningWindow(a.shape[::-1], cv2.CV_32F)
         (dx, dy), response = cv2.phaseCorrelate(a, b, win)
         if response < c.coarse_min_response:
-            return
+            return False
         z = x_prev[:2] + np.array([dx, dy]) / c.coarse_scale
+        # the neighbourhood's motion is not always the target's (a moving shadow across a
+        # plain card, clutter moving on its own): kept only if the target's own edges
+        # agree with it at least as well
+        moved = self.kf.x[:6].copy()
+        moved[:2] = z
+        if baseline is None:
+            baseline = self._edge_support(gray, self.kf.x[:6], x_prev)
+        if self._edge_support(gray, moved, x_prev) < baseline:
+            return False
         H = np.zeros((2, 12))
         H[0, 0] = H[1, 1] = 1.0
         self.kf.x, self.kf.P, _, _ = kalman.update_information(
             self.kf.x, self.kf.P, z, H, np.full(2, c.coarse_sigma_px ** 2))
+        return True
+
+    def _recheck_points(self, gray, x_prev, predicted):
+        """When the points' motion leaves fewer of the outline's normals on an edge than
+        ``coarse_recheck_fraction`` of the last match had (points on a shadow's edge slide
+        along it in a jerk of the camera), the neighbourhood's motion is tried instead,
+        from the prediction ``predicted`` ``(x, P)``, and kept if more normals find an
+        edge at its contour than at the points'."""
+        by_points = self._edge_support(gray, self.kf.x[:6], x_prev)
+        if by_points >= self.cfg.coarse_recheck_fraction * self._support:
+            return
+        points_state = self.kf.x, self.kf.P
+        self.kf.x, self.kf.P = (a.copy() for a in predicted)
+        if not self._coarse_update(gray, x_prev, by_points + 1):
+            self.kf.x, self.kf.P = points_state
+
+    def _edge_support(self, gray, X, x_prev):
+        """Number of the contour's normals (shape vector ``X``, the last remainder carried)
+        that find an edge of the target's polarity and profile within
+        ``match_half_length_px``."""
+        pts, _ = self._contour(X, x_prev)
+        offset, _ = self.edges.search(gray, pts, self._normals(pts),
+                                      self.cfg.match_half_length_px, self.polarity,
+                                      templates=self.profiles, log_ratios=self.log_ratios)
+        return int(np.count_nonzero(np.isfinite(offset)))
 
     def _robust_update(self, z, H):
         """Kalman update with Tukey IRLS (:func:`kalman.update_robust`): outlying edges get
@@ -480,11 +531,13 @@ class ShapeTracker:
         self.kf.nis = nis
         return nis, dof
 
-    def _match(self, gray, H0, edges=None):
+    def _match(self, gray, H0, edges=None, H_prev=None):
         """Perspective refinement (module doc, step 4): returns ``(H, iterations, inliers,
         matched, constrained)``, ``matched`` (M, 2) px the template mapped by ``H``,
         ``constrained`` the number of the homography's 8 directions the last step could
-        see (:func:`robust.constrained_step`; the others stay at the prediction).
+        see (:func:`robust.constrained_step`); of the others, those that move the curve
+        where it is hidden are set by :meth:`_complete_free`, the rest stay at the
+        prediction. ``H_prev`` (3, 3) is the last frame's homography.
 
         ``edges`` (M, 2) px, the edge points the measurement step found (NaN: none),
         stand in for the first iteration's search: their offsets along the new normals,
@@ -501,6 +554,7 @@ class ShapeTracker:
         inliers = 0.0
         it = 0
         constrained = 0
+        free = np.zeros((8, 0))
         for it in range(1, c.match_iterations + 1):
             normals = self._normals(pts)
             if it == 1 and edges is not None:
@@ -510,7 +564,8 @@ class ShapeTracker:
                 offset, _ = self.match_edges.search(gray, pts, normals, c.match_half_length_px,
                                                     self.polarity, templates=self.profiles,
                                                     log_ratios=self.log_ratios)
-            if np.count_nonzero(np.isfinite(offset)) < c.min_valid_fraction * len(offset):
+            self._support = np.count_nonzero(np.isfinite(offset))
+            if self._support < c.min_valid_fraction * len(offset):
                 return H0, it, 0.0, pts, constrained
             if use_points:
                 res = self.pt_cur - apply_homography(H0, self.pt_template)
@@ -521,7 +576,7 @@ class ShapeTracker:
                 c.point_weight, 0.5)
             # the edges' own noise decides what they constrain (the residuals' spread
             # would count the misalignment being removed as noise)
-            step, constrained = robust.constrained_step(
+            step, constrained, free = robust.constrained_step(
                 A, b, robust.displacement_metric(Hn, self._ps), c.measurement_sigma_px,
                 c.match_max_std_px)
             Hn.flat[:8] += step
@@ -533,7 +588,40 @@ class ShapeTracker:
             pts = moved_pts
             if moved < c.match_tol_px:
                 break
+        if free.shape[1] and H_prev is not None:
+            Hn = self._complete_free(Hn, free, self._normals(pts),
+                                     apply_homography(Td @ H_prev, self.template), A, b)
+            H0 = Td_inv @ Hn @ self._Ts
+            H0 /= H0[2, 2]
+            pts = apply_homography(H0, self.template)
         return H0, it, inliers, pts, constrained
+
+    def _complete_free(self, Hn, free, normals, previous, A, b):
+        """``Hn`` moved along those of the free directions ``free`` (8, F) that change the
+        curve where it is not seen (a hidden side; not a disc's turning or bunching, which
+        slide samples along the curve and stay at the prediction) so that the contour's
+        motion since ``previous`` (K, 2, normalised image coordinates) is the most
+        similarity-like, against what the matching system ``A`` (8, 8), ``b`` (8,) still
+        says along them (:func:`robust.similarity_completion`, the prior weighted like
+        the information at which a direction counts as constrained); ``normals`` (K, 2)
+        at the current contour."""
+        k = len(self._ps)
+        rows = np.vstack([robust.homography_rows(Hn, self._ps, np.tile([1.0, 0.0], (k, 1))),
+                          robust.homography_rows(Hn, self._ps, np.tile([0.0, 1.0], (k, 1)))])
+        across = robust.homography_rows(Hn, self._ps, normals) @ free  # (K, F)
+        along = rows @ free
+        # the share of each direction's displacement that crosses the curve
+        w, U = scipy.linalg.eigh(across.T @ across, along.T @ along)
+        moving = free @ U[:, w > self.cfg.match_free_normal_share]
+        if moving.shape[1] == 0:
+            return Hn
+        c = self.cfg
+        coef = robust.similarity_completion(
+            apply_homography(Hn, self._ps), previous, rows @ moving, moving.T @ A @ moving,
+            moving.T @ b, (c.measurement_sigma_px / c.match_max_std_px) ** 2)
+        out = Hn.copy()
+        out.flat[:8] += moving @ coef
+        return out / out[2, 2]
 
     def _shape_of(self, contour):
         """Shape vector (6,) of the least-squares affine fit of the template to ``contour``
