@@ -396,3 +396,16 @@ def test_points_on_a_shadow_do_not_carry_a_plain_card_off_in_a_jerk(tmp_path):
     df = frame_table(ds, rows, contours)
     assert not df["failure"].any()
     assert df["alignment_error_px"].max() < 3.0  # px
+
+
+def test_the_compiled_generalised_eigh_is_scipys():
+    import scipy.linalg
+
+    rng = np.random.default_rng(4)
+    X, Y = rng.normal(size=(8, 8)), rng.normal(size=(12, 8))
+    A, M = X @ X.T, Y.T @ Y  # symmetric; symmetric positive definite
+    lam, V = robust.generalised_eigh(A, M)
+    lam_ref, V_ref = scipy.linalg.eigh(A, M)
+    np.testing.assert_allclose(lam, lam_ref, rtol=1e-10)
+    np.testing.assert_allclose(V.T @ M @ V, np.eye(8), atol=1e-10)
+    np.testing.assert_allclose(np.abs(V), np.abs(V_ref), atol=1e-8)  # up to sign

@@ -9,7 +9,6 @@ normals in another (:func:`curve_normals`).
 
 import numba
 import numpy as np
-import scipy.linalg
 
 MAD_TO_SIGMA = 1.4826  # sigma of a Gaussian per median absolute deviation
 
@@ -192,10 +191,23 @@ def constrained_step(A, b, metric, scale_px, max_std_px):
     free : ndarray, (8, 8 - constrained)
         The directions left at the prediction (``free^T M free = I``).
     """
-    lam, V = scipy.linalg.eigh(A, metric)  # A V = M V diag(lam), V^T M V = I
+    lam, V = generalised_eigh(A, metric)
     keep = lam > (scale_px / max_std_px) ** 2
     Vk = V[:, keep]
     return Vk @ ((Vk.T @ b) / lam[keep]), int(keep.sum()), V[:, ~keep]
+
+
+@numba.njit(cache=True)
+def generalised_eigh(A, M):
+    """Eigenvalues (ascending) and eigenvectors of ``A v = lam M v``, ``A`` symmetric,
+    ``M`` symmetric positive definite; ``V^T M V = I``. (What ``scipy.linalg.eigh(A, M)``
+    returns, through ``M``'s Cholesky factor, in one compiled call: the SciPy call costs
+    ~80 us of checks for an 8x8 problem, three a frame.)"""
+    L = np.linalg.cholesky(M)
+    Li = np.linalg.inv(L)
+    C = Li @ A @ Li.T
+    lam, U = np.linalg.eigh(0.5 * (C + C.T))
+    return lam, Li.T @ U
 
 
 def similarity_completion(moved, previous, free_rows, info=None, gradient=None,

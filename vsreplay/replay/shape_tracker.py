@@ -50,7 +50,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import scipy.linalg
 
 from vsreplay.geometry.homography import apply_homography
 from vsreplay.geometry.polygon import resample_closed
@@ -112,6 +111,7 @@ class ShapeTrackerConfig:
     coarse_sigma_px: float = 1.5
     coarse_min_response: float = 0.08
     coarse_recheck_fraction: float = 0.6
+    coarse_check_px: float = 2.0
 
 
 #: 99.9th percentile of OpenCV's corner response (cornerMinEigenVal, 3x3 block, 3x3
@@ -133,6 +133,13 @@ def noise_sigma(gray):
 # the points' homography measures the whole current shape vector X_k of the state
 # [X_k, X_k-1]
 _SHAPE_ROWS = np.hstack([np.eye(6), np.zeros((6, 6))])
+
+
+def _inv2(A):
+    """Inverse of a 2x2 matrix in closed form (``np.linalg.inv``'s checks cost more than
+    the arithmetic; the tracker inverts a shape's affine part several times a frame)."""
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    return np.array([[A[1, 1], -A[0, 1]], [-A[1, 0], A[0, 0]]]) / det
 
 
 def _normalizer(points):
@@ -222,6 +229,7 @@ class ShapeTracker:
         self._prev_g8 = self._g8
         self.pt_template = np.zeros((0, 2))
         self.pt_cur = np.zeros((0, 2))
+        self._noise_sigma = None
         if self.cfg.points:
             self._detect_points(gray, np.eye(3))
 
@@ -254,19 +262,20 @@ class ShapeTracker:
         gray = self._gray(image)
         x_prev = self.kf.x[:6].copy()
         self.kf.predict()
+        by_prediction = None
         if self.cfg.points and self._flow_points(x_prev):
-            predicted = self.kf.x.copy(), self.kf.P.copy()
+            by_prediction = self.kf.x.copy(), self.kf.P.copy()
             self._points_update()
-            if self.cfg.coarse_motion:
-                self._recheck_points(gray, x_prev, predicted)
         elif self.cfg.coarse_motion:
             self._coarse_update(gray, x_prev)
-        self._prev_g8 = self._g8
         t1 = time.perf_counter()
         timings["predict_ms"] = 1e3 * (t1 - t0)
-        predicted, carried = self._contour(self.kf.x[:6], x_prev)
-        normals = self._normals(predicted)
-        z, H, valid, edges = self._measure(gray, predicted, carried, normals)
+        z, H, valid, edges = self._measure(gray, x_prev)
+        if by_prediction is not None and self.cfg.coarse_motion \
+                and valid.sum() < self.cfg.coarse_recheck_fraction * self._support:
+            z, H, valid, edges = self._recheck_motion(gray, x_prev, by_prediction,
+                                                      (z, H, valid, edges))
+        self._prev_g8 = self._g8
         t2 = time.perf_counter()
         timings["measure_ms"] = 1e3 * (t2 - t1)
         nis, dof = None, 0
@@ -318,7 +327,7 @@ class ShapeTracker:
         the template, with no point fit."""
         A, t = bspline.affine_of(X)
         A0, t0 = bspline.affine_of(X_prev)
-        R = A @ np.linalg.inv(A0)
+        R = A @ _inv2(A0)
         M = np.eye(3)
         M[:2, :2] = R
         M[:2, 2] = self.centre + t - R @ (self.centre + t0)
@@ -329,13 +338,16 @@ class ShapeTracker:
         include: the last frame's remainder carried by the affine increment."""
         A, t = bspline.affine_of(X)
         A0, _ = bspline.affine_of(X_prev)
-        carried = self.residual @ (A @ np.linalg.inv(A0)).T
+        carried = self.residual @ (A @ _inv2(A0)).T
         return self.centred @ A.T + self.centre + t + carried, carried
 
-    def _measure(self, gray, predicted, carried, normals):
-        """Edge measurements along the normals: ``(z (M,), H (M, 12), valid (M,), edges
-        (M, 2) px)``, ``edges`` the found edge points (NaN where none is valid)."""
+    def _measure(self, gray, x_prev):
+        """Edge measurements along the normals of the predicted contour: ``(z (M,),
+        H (M, 12), valid (M,), edges (M, 2) px)``, ``edges`` the found edge points (NaN
+        where none is valid)."""
         c = self.cfg
+        predicted, carried = self._contour(self.kf.x[:6], x_prev)
+        normals = self._normals(predicted)
         Pxx = self.kf.P[:6, :6]
         Hn = normals[:, 0:1] * self.J[:, 0] + normals[:, 1:2] * self.J[:, 1]  # n^T dr/dX (M, 6)
         var = np.sum((Hn @ Pxx) * Hn, axis=1)
@@ -383,7 +395,9 @@ class ShapeTracker:
         # percentile of what noise gives (goodFeaturesToTrack's quality is only relative)
         response = cv2.cornerMinEigenVal(g8, 3, 3)
         strongest = float(response[mask > 0].max()) if mask.any() else 0.0
-        floor = c.point_min_noise_ratio * NOISE_MIN_EIG_P999 * noise_sigma(g8) ** 2
+        if self._noise_sigma is None:  # the sensor's: measured once, on the first search
+            self._noise_sigma = noise_sigma(g8)
+        floor = c.point_min_noise_ratio * NOISE_MIN_EIG_P999 * self._noise_sigma ** 2
         if strongest <= floor:
             return
         found = cv2.goodFeaturesToTrack(g8, need, max(0.01, floor / strongest),
@@ -461,12 +475,14 @@ class ShapeTracker:
         if len(self.pt_cur) < self.cfg.point_refill_fraction * self.cfg.max_points:
             self._detect_points(gray, H)
 
-    def _coarse_update(self, gray, x_prev, baseline=None):
+    def _coarse_update(self, gray, x_prev, baseline=None, check_px=None):
         """Image motion of the target's neighbourhood since the last frame, by phase
         correlation at ``coarse_scale``, as a measurement of the translation (beyond
         the paper: it keeps erratic hand-held and fast motion inside the search lines).
-        Applied only when at least ``baseline`` normals (default: as many as at the
-        prediction) find an edge at the moved contour; returns whether it was."""
+        Where it moves the contour more than ``check_px`` (default
+        ``coarse_check_px``) from the prediction, it is applied only when at least
+        ``baseline`` normals (default: as many as at the prediction) find an edge at
+        the moved contour; returns whether it was applied."""
         c = self.cfg
         pts, _ = self._contour(x_prev, x_prev)
         h, w = gray.shape
@@ -487,39 +503,45 @@ class ShapeTracker:
         # agree with it at least as well
         moved = self.kf.x[:6].copy()
         moved[:2] = z
-        if baseline is None:
-            baseline = self._edge_support(gray, self.kf.x[:6], x_prev)
-        if self._edge_support(gray, moved, x_prev) < baseline:
-            return False
+        check_px = c.coarse_check_px if check_px is None else check_px
+        if np.max(np.abs(z - self.kf.x[:2])) > check_px:
+            if baseline is None:
+                at_moved, baseline = self._edge_support(gray, x_prev, moved, self.kf.x[:6])
+            else:
+                (at_moved,) = self._edge_support(gray, x_prev, moved)
+            if at_moved < baseline:
+                return False
         H = np.zeros((2, 12))
         H[0, 0] = H[1, 1] = 1.0
         self.kf.x, self.kf.P, _, _ = kalman.update_information(
             self.kf.x, self.kf.P, z, H, np.full(2, c.coarse_sigma_px ** 2))
         return True
 
-    def _recheck_points(self, gray, x_prev, predicted):
-        """When the points' motion leaves fewer of the outline's normals on an edge than
+    def _recheck_motion(self, gray, x_prev, predicted, measured):
+        """Called when the interior points' motion left fewer of the outline's normals on
+        an edge (``measured``, the edge measurement at it) than
         ``coarse_recheck_fraction`` of the last match had (points on a shadow's edge slide
-        along it in a jerk of the camera), the neighbourhood's motion is tried instead,
-        from the prediction ``predicted`` ``(x, P)``, and kept if more normals find an
-        edge at its contour than at the points'."""
-        by_points = self._edge_support(gray, self.kf.x[:6], x_prev)
-        if by_points >= self.cfg.coarse_recheck_fraction * self._support:
-            return
+        along it in a jerk of the camera): the neighbourhood's motion is tried instead,
+        from the filter's prediction ``predicted`` ``(x, P)``, and kept if more normals
+        find an edge at its contour. Returns the edge measurement of the motion kept."""
         points_state = self.kf.x, self.kf.P
         self.kf.x, self.kf.P = (a.copy() for a in predicted)
-        if not self._coarse_update(gray, x_prev, by_points + 1):
-            self.kf.x, self.kf.P = points_state
+        if self._coarse_update(gray, x_prev, int(measured[2].sum()) + 1, check_px=0.0):
+            return self._measure(gray, x_prev)
+        self.kf.x, self.kf.P = points_state
+        return measured
 
-    def _edge_support(self, gray, X, x_prev):
-        """Number of the contour's normals (shape vector ``X``, the last remainder carried)
-        that find an edge of the target's polarity and profile within
-        ``match_half_length_px``."""
-        pts, _ = self._contour(X, x_prev)
-        offset, _ = self.edges.search(gray, pts, self._normals(pts),
-                                      self.cfg.match_half_length_px, self.polarity,
-                                      templates=self.profiles, log_ratios=self.log_ratios)
-        return int(np.count_nonzero(np.isfinite(offset)))
+    def _edge_support(self, gray, x_prev, *shapes):
+        """For each shape vector in ``shapes`` (6,), the number of its contour's normals
+        (the last remainder carried) that find an edge of the target's polarity and
+        profile within ``match_half_length_px`` (one search over all their lines)."""
+        pts = [self._contour(X, x_prev)[0] for X in shapes]
+        n = len(shapes)
+        offset, _ = self.edges.search(
+            gray, np.vstack(pts), np.vstack([self._normals(p) for p in pts]),
+            self.cfg.match_half_length_px, np.tile(self.polarity, n),
+            templates=np.tile(self.profiles, (n, 1)), log_ratios=np.tile(self.log_ratios, n))
+        return [int(np.count_nonzero(np.isfinite(o))) for o in offset.reshape(n, -1)]
 
     def _robust_update(self, z, H):
         """Kalman update with Tukey IRLS (:func:`kalman.update_robust`): outlying edges get
@@ -611,7 +633,7 @@ class ShapeTracker:
         across = robust.homography_rows(Hn, self._ps, normals) @ free  # (K, F)
         along = rows @ free
         # the share of each direction's displacement that crosses the curve
-        w, U = scipy.linalg.eigh(across.T @ across, along.T @ along)
+        w, U = robust.generalised_eigh(across.T @ across, along.T @ along)
         moving = free @ U[:, w > self.cfg.match_free_normal_share]
         if moving.shape[1] == 0:
             return Hn
