@@ -463,3 +463,22 @@ def test_robust_update_is_irls_over_the_covariance_form_update():
     np.testing.assert_allclose(got_P, Pp, atol=1e-9)
     assert got_nis == pytest.approx(nis, rel=1e-9)
     assert got_dof == int(keep.sum()) and got_dof <= m - 3  # the outliers are out
+
+
+def test_the_motion_parameters_scale_with_the_image_width():
+    c = ShapeTrackerConfig()
+    assert c.for_width(640) is c and c.for_width(320) is c  # set at 640x480; kept below
+    big = c.for_width(1280)
+    for name in ShapeTrackerConfig.SCALED_PX:
+        assert getattr(big, name) == pytest.approx(2.0 * getattr(c, name), rel=1e-12)
+    assert (big.flow_window_px, big.point_erode_px) == (27, 12)  # odd window
+    # noise, blur and localisation stay in px
+    assert (big.measurement_sigma_px, big.edge_sigma_px, big.point_sigma_px) == (
+        c.measurement_sigma_px, c.edge_sigma_px, c.point_sigma_px)
+    # the tracker takes the scaled set when it starts on a 1280-wide image
+    tracker = ShapeTracker()
+    phi = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    img = np.full((960, 1280), 40, np.uint8)
+    cv2.circle(img, (640, 480), 150, 200, -1, cv2.LINE_AA)
+    tracker.init(img, np.column_stack([640 + 150 * np.cos(phi), 480 + 150 * np.sin(phi)]))
+    assert tracker.cfg.max_half_length_px == pytest.approx(2.0 * c.max_half_length_px)

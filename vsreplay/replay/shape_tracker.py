@@ -45,6 +45,7 @@ normals find an edge or too few samples agree with the fit; while lost it coasts
 on the prediction and re-acquires as soon as enough edges line up again.
 """
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -112,6 +113,28 @@ class ShapeTrackerConfig:
     coarse_min_response: float = 0.08
     coarse_recheck_fraction: float = 0.6
     coarse_check_px: float = 2.0
+    reference_width_px: int = 640
+
+    #: the parameters whose px are image motion or search reach: scaled with the image
+    #: width beyond ``reference_width_px`` (:meth:`for_width`); noise, edge blur and
+    #: localisation stay in px
+    SCALED_PX = ("translation_rms_px", "min_half_length_px", "max_half_length_px",
+                 "init_translation_std_px", "match_half_length_px", "point_min_distance_px",
+                 "point_drop_px", "flow_margin_px", "coarse_margin_px", "coarse_check_px")
+
+    def for_width(self, width_px):
+        """This configuration for images ``width_px`` wide: the motion and reach
+        parameters (:attr:`SCALED_PX`, and the flow window and point erosion) scaled by
+        ``width_px / reference_width_px`` when that exceeds 1 (the defaults were set at
+        640x480; a camera of the same field of view at 1280x960 sees every motion twice
+        as many px long). Smaller images keep them."""
+        k = width_px / self.reference_width_px
+        if k <= 1.0:
+            return self
+        scaled = {name: getattr(self, name) * k for name in self.SCALED_PX}
+        scaled["flow_window_px"] = 2 * round(self.flow_window_px * k / 2) + 1
+        scaled["point_erode_px"] = round(self.point_erode_px * k)
+        return dataclasses.replace(self, **scaled)
 
 
 #: 99.9th percentile of OpenCV's corner response (cornerMinEigenVal, 3x3 block, 3x3
@@ -177,8 +200,12 @@ class ShapeTracker:
     name = "seed"
 
     def __init__(self, config=None):
-        self.cfg = config or ShapeTrackerConfig()
-        c = self.cfg
+        self.base_cfg = config or ShapeTrackerConfig()
+        self._configure(self.base_cfg)
+
+    def _configure(self, c):
+        """Use configuration ``c`` (edge search, AR(2) model)."""
+        self.cfg = c
         self.edges = EdgeSearch(sigma=c.edge_sigma_px, step=c.edge_step_px,
                                 threshold=c.edge_threshold, ratio_sigma=c.edge_ratio_sigma)
         self.match_edges = self.edges
@@ -194,6 +221,9 @@ class ShapeTracker:
         if contour.ndim != 2 or contour.shape[1] != 2 or len(contour) < 4:
             raise ValueError(f"contour_px: expected shape (N >= 4, 2), got {contour.shape}")
         self.contour0 = contour
+        scaled = self.base_cfg.for_width(np.shape(image)[1])
+        if scaled is not self.cfg:
+            self._configure(scaled)
         # the tracker's own samples, evenly in arc length along the given outline (a sparse
         # polygon's sides are sampled, not its vertices repeated)
         self.template, self._tmpl_i, self._tmpl_w = resample_closed(
