@@ -64,3 +64,13 @@ def test_with_image_size_and_principal_point_default():
     assert (small.fx, small.cx, small.cy) == (300.0, 159.5, 119.5)
     with pytest.raises(SpecError, match="expected at least 16x16"):
         with_image_size(spec, 8, 8)
+
+
+def test_a_larger_image_gets_more_blur_samples_in_proportion():
+    spec, _ = load_scenario("fast-motion")  # 5 sub-frame samples at 640x480
+    assert spec.camera.blur_samples == 5
+    assert with_image_size(spec, 320, 240).camera.blur_samples == 5  # never fewer
+    assert with_image_size(spec, 1280, 960).camera.blur_samples == 10  # ghosts as close
+    assert with_image_size(spec, 2560, 1920).camera.blur_samples == 16  # the spec's limit
+    sharp, _ = load_scenario("book-clean")
+    assert with_image_size(sharp, 1280, 960).camera.blur_samples == 1

@@ -181,14 +181,26 @@ def _generate(session, out_dir, force, progress, inputs):
         return writer.finish(dataset_manifest(session, reference.truth, first.truth.row, T))
 
 
+#: most sub-frame renders of one motion-blurred frame (the spec's own limit)
+MAX_BLUR_SAMPLES = 16
+
+
 def with_image_size(spec, width, height):
     """The spec with another image size, the intrinsics scaled to match (see
-    :meth:`PinholeCamera.scaled`)."""
+    :meth:`PinholeCamera.scaled`). A motion-blurred spec gets more sub-frame samples in
+    proportion to a larger width (up to 16): the blur is their average, and the same
+    motion spans twice the px at twice the width, so with the same count the ghosts of
+    a 1280x960 frame stand twice as far apart as at 640x480 and read as edges. Smaller
+    images keep the spec's count."""
     from vsreplay.synth.spec import parse_spec
 
     if width < 16 or height < 16:
         raise SpecError(f"--size {width}x{height}: expected at least 16x16")
-    cam = camera_from_spec(spec).scaled(width, height)
+    cam0 = camera_from_spec(spec)
+    cam = cam0.scaled(width, height)
     data = spec.resolved()
     data["camera"].update(width=width, height=height, fx=cam.fx, fy=cam.fy, cx=cam.cx, cy=cam.cy)
+    n = data["camera"].get("blur_samples", 1)
+    if n > 1 and width > cam0.width:
+        data["camera"]["blur_samples"] = min(MAX_BLUR_SAMPLES, round(n * width / cam0.width))
     return parse_spec(data, source=f"--size {width}x{height}")
