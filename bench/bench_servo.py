@@ -6,7 +6,8 @@ Cases (ViSP's tutorial task: IBVS on 4 points at (±0.1, ±0.1, 0) m, cdMo (0, 0
 cMo (0.15, -0.1, 1) m with θu (10, -10, 50) deg, λ 0.5, dt 40 ms, L at the current value):
 
 - baseline: the task written as a bare NumPy loop (closed-form L, SVD pseudo-inverse,
-  Rodrigues exponential), the least a Python servo step can cost;
+  Rodrigues exponential; the exponential and the inverse as vsreplay's NumPy ones were
+  before they were compiled, so that the baseline stays the same across versions);
 - twin, free camera: :func:`vsreplay.servo.twin.run_servo` (measurement, stop rules,
   per-step records);
 - twin, gantry: the same law on the gantry robot (Pinocchio Jacobian, damped
@@ -23,7 +24,7 @@ import time
 
 import numpy as np
 
-from vsreplay.geometry import se3
+from vsreplay.geometry import _check, se3
 from vsreplay.geometry.camera import PinholeCamera
 from vsreplay.servo import laws, twin
 from vsreplay.servo.batch import run_batch
@@ -35,6 +36,32 @@ CDMO = se3.pose_from_thetau([0.0, 0.0, 0.75], [0.0, 0.0, 0.0])
 CMO = se3.pose_from_thetau([0.15, -0.1, 1.0], np.deg2rad([10.0, -10.0, 50.0]))
 CFG = twin.ServoConfig(gain=0.5, interaction="current", tolerance=1e-4, converge_steps=1,
                        max_steps=5000)
+
+
+def _numpy_exp(xi):
+    """SE(3) exponential in NumPy (Rodrigues), as ``se3.exp`` was before it was compiled."""
+    xi = _check.matrix(xi, (6,), "xi")
+    w = xi[3:]
+    th2 = float(w @ w)
+    W = se3.skew(w)
+    W2 = W @ W
+    if th2 < 1e-12:
+        a, b, c = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
+    else:
+        th = math.sqrt(th2)
+        sin, cos = math.sin(th), math.cos(th)
+        a, b, c = sin / th, (1.0 - cos) / th2, (th - sin) / (th2 * th)
+    T = np.eye(4)
+    T[:3, :3] += a * W + b * W2
+    T[:3, 3] = xi[:3] + b * (W @ xi[:3]) + c * (W2 @ xi[:3])
+    return T
+
+
+def _numpy_invert(pose):
+    """Rigid inverse in NumPy, as ``se3.invert`` was before it was compiled."""
+    T = _check.matrix(pose, (4, 4), "pose")
+    R, t = T[:3, :3], T[:3, 3]
+    return se3.make_pose(R.T, -R.T @ t)
 
 
 def baseline():
@@ -52,7 +79,7 @@ def baseline():
         Lx[0::2] = np.column_stack([-1 / Z, 0 * Z, x / Z, x * y, -(1 + x * x), y])
         Lx[1::2] = np.column_stack([0 * Z, -1 / Z, y / Z, 1 + y * y, -x * y, -x])
         v = -0.5 * np.linalg.pinv(Lx) @ e
-        cMo = se3.invert(se3.exp(v * 0.04)) @ cMo
+        cMo = _numpy_invert(_numpy_exp(v * 0.04)) @ cMo
     return 5000
 
 
@@ -107,7 +134,9 @@ def main():
     except Exception as e:  # the robot package may be missing: say so, measure the rest
         print(f"gantry: not measured ({e})")
         case = None
-    twin_free(), baseline()  # warm up
+    twin_free(), baseline()  # warm up (the first call of a compiled kernel loads it)
+    if case is not None:
+        twin_gantry(case)
     rows = {"baseline": [], "twin free": [], "twin gantry": [], "batch": []}
     for k in range(args.rounds):
         rng = np.random.default_rng(k)

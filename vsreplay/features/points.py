@@ -10,6 +10,7 @@ frame; a point fixed in the world then moves in the camera frame as
 ``dp/dt = -v_lin - ω × p``.
 """
 
+import numba
 import numpy as np
 
 
@@ -57,24 +58,43 @@ def point_interaction_matrix(xy, depth):
     -------
     L : ndarray, shape (..., 2N, 6), float64
     """
-    xy = np.asarray(xy, dtype=np.float64)
-    Z = np.asarray(depth, dtype=np.float64)
-    n = Z.shape[-1]
-    xy = xy.reshape(*Z.shape[:-1], n, 2)
-    x, y = xy[..., 0], xy[..., 1]
-    iz = 1.0 / Z
-    L = np.zeros((*Z.shape, 2, 6))
-    L[..., 0, 0] = -iz
-    L[..., 0, 2] = x * iz
-    L[..., 0, 3] = x * y
-    L[..., 0, 4] = -(1.0 + x * x)
-    L[..., 0, 5] = y
-    L[..., 1, 1] = -iz
-    L[..., 1, 2] = y * iz
-    L[..., 1, 3] = 1.0 + y * y
-    L[..., 1, 4] = -x * y
-    L[..., 1, 5] = -x
-    return L.reshape(*Z.shape[:-1], 2 * n, 6)
+    xy = np.ascontiguousarray(xy, dtype=np.float64)
+    Z = np.ascontiguousarray(depth, dtype=np.float64)
+    if Z.ndim == 0 or xy.size != 2 * Z.size or xy.shape[:Z.ndim - 1] != Z.shape[:-1]:
+        raise ValueError(f"xy, depth: expected shapes (..., 2N) or (..., N, 2) and "
+                         f"(..., N), got {xy.shape} and {Z.shape}")
+    L = _point_rows(xy.reshape(-1, 2), Z.reshape(-1))
+    return L.reshape(*Z.shape[:-1], 2 * Z.shape[-1], 6)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _point_rows(xy, Z):
+    """The two rows of :func:`point_interaction_matrix` of each point, compiled.
+
+    Parameters
+    ----------
+    xy : ndarray, shape (M, 2), float64, unitless
+    Z : ndarray, shape (M,), float64, m
+
+    Returns
+    -------
+    L : ndarray, shape (M, 2, 6), float64
+        (``Z = 0`` gives infinite entries, as NumPy's division does.)
+    """
+    L = np.zeros((len(Z), 2, 6))
+    for i in range(len(Z)):
+        x, y, iz = xy[i, 0], xy[i, 1], 1.0 / Z[i]
+        L[i, 0, 0] = -iz
+        L[i, 0, 2] = x * iz
+        L[i, 0, 3] = x * y
+        L[i, 0, 4] = -(1.0 + x * x)
+        L[i, 0, 5] = y
+        L[i, 1, 1] = -iz
+        L[i, 1, 2] = y * iz
+        L[i, 1, 3] = 1.0 + y * y
+        L[i, 1, 4] = -x * y
+        L[i, 1, 5] = -x
+    return L
 
 
 def point_velocity_matrix(points_cam):

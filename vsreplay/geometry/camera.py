@@ -111,8 +111,7 @@ class PinholeCamera:
 
     def pixel_to_normalized(self, uv):
         """Pixels (N, 2) px -> normalised image coordinates (N, 2), unitless."""
-        uv = _check.points(uv, 2, "uv")
-        return np.column_stack([(uv[:, 0] - self.cx) / self.fx, (uv[:, 1] - self.cy) / self.fy])
+        return (_check.points(uv, 2, "uv") - (self.cx, self.cy)) / (self.fx, self.fy)
 
     def normalized_to_pixel(self, xy):
         """Normalised image coordinates (N, 2) -> pixels (N, 2) px."""

@@ -2,6 +2,7 @@
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from vsreplay.geometry import _check
@@ -77,33 +78,94 @@ def polygon_moments(xy):
     p = _check.finite(xy, (None, 2), "xy")
     if p.shape[0] < 3:
         raise ValueError(f"xy: expected at least 3 vertices, got {p.shape[0]}")
-    # Moments about the vertex mean, then shifted: avoids the cancellation of
-    # raw moments far from the origin (centred moments do not depend on it).
-    origin = p.mean(axis=0)
-    x, y = (p - origin).T
-    x1, y1 = np.roll(x, -1), np.roll(y, -1)
-    c = x * y1 - x1 * y
-    m00 = c.sum() / 2.0
-    scale = np.abs(c).sum() / 2.0
+    m00, scale, ox, oy, m10, m01, m20, m02, m11 = _green_sums(p)
     if scale == 0.0 or abs(m00) <= 1e-14 * scale:
         raise ValueError(f"xy: expected a polygon of non-zero area, got area {m00}")
-    m10 = ((x + x1) * c).sum() / 6.0
-    m01 = ((y + y1) * c).sum() / 6.0
-    m20 = ((x * x + x * x1 + x1 * x1) * c).sum() / 12.0
-    m02 = ((y * y + y * y1 + y1 * y1) * c).sum() / 12.0
-    m11 = ((x * y1 + 2.0 * x * y + 2.0 * x1 * y1 + x1 * y) * c).sum() / 24.0
     xg, yg = m10 / m00, m01 / m00
     # Dividing by m00 makes x_g, y_g orientation-free; the sign of m00 is that
     # of every raw moment, so multiplying by sign(m00) makes them positive-area.
-    sgn = np.sign(m00)
+    sgn = 1.0 if m00 > 0 else -1.0
     return PolygonMoments(
-        a=float(abs(m00)),
-        x_g=float(xg + origin[0]),
-        y_g=float(yg + origin[1]),
-        mu20=float(sgn * (m20 - m00 * xg * xg)),
-        mu11=float(sgn * (m11 - m00 * xg * yg)),
-        mu02=float(sgn * (m02 - m00 * yg * yg)),
+        a=abs(m00),
+        x_g=xg + ox,
+        y_g=yg + oy,
+        mu20=sgn * (m20 - m00 * xg * xg),
+        mu11=sgn * (m11 - m00 * xg * yg),
+        mu02=sgn * (m02 - m00 * yg * yg),
     )
+
+
+@numba.njit(cache=True)
+def _green_sums(p):
+    """Green's theorem sums of a closed polygon ``p`` (N, 2), compiled.
+
+    Moments about the vertex mean ``(o_x, o_y)``: avoids the cancellation of raw
+    moments far from the origin (centred moments do not depend on it). The sums are
+    NumPy's: the mean row by row, the edge sums pairwise (:func:`_pairwise`).
+
+    Returns
+    -------
+    tuple of 9 floats
+        ``(m00, scale, o_x, o_y, m10, m01, m20, m02, m11)``: the signed area, the
+        sum of the edge terms' absolute values / 2 (the area's rounding scale), the
+        vertex mean and the raw moments of order 1 and 2 about it (signed like m00).
+    """
+    n = p.shape[0]
+    terms = np.empty((7, n))
+    ox = oy = 0.0
+    for i in range(n):  # as NumPy's mean over the rows: one row after the other
+        ox += p[i, 0]
+        oy += p[i, 1]
+    ox, oy = ox / n, oy / n
+    for i in range(n):
+        j = i + 1 if i + 1 < n else 0
+        x, y = p[i, 0] - ox, p[i, 1] - oy
+        x1, y1 = p[j, 0] - ox, p[j, 1] - oy
+        c = x * y1 - x1 * y
+        terms[0, i] = c
+        terms[1, i] = abs(c)
+        terms[2, i] = (x + x1) * c
+        terms[3, i] = (y + y1) * c
+        terms[4, i] = (x * x + x * x1 + x1 * x1) * c
+        terms[5, i] = (y * y + y * y1 + y1 * y1) * c
+        terms[6, i] = (x * y1 + 2.0 * x * y + 2.0 * x1 * y1 + x1 * y) * c
+    return (_pairwise(terms[0]) / 2.0, _pairwise(terms[1]) / 2.0, ox, oy,
+            _pairwise(terms[2]) / 6.0, _pairwise(terms[3]) / 6.0, _pairwise(terms[4]) / 12.0,
+            _pairwise(terms[5]) / 12.0, _pairwise(terms[6]) / 24.0)
+
+
+@numba.njit(cache=True)
+def _pairwise(a):
+    """Sum of a contiguous float64 array (N,) by NumPy's pairwise summation (blocks of
+    8 partial sums below 128 elements, halves above), so that it rounds as ``a.sum()``."""
+    n = a.shape[0]
+    if n < 8:
+        s = 0.0
+        for i in range(n):
+            s += a[i]
+        return s
+    if n <= 128:
+        r0, r1, r2, r3 = a[0], a[1], a[2], a[3]
+        r4, r5, r6, r7 = a[4], a[5], a[6], a[7]
+        i = 8
+        while i < n - n % 8:
+            r0 += a[i]
+            r1 += a[i + 1]
+            r2 += a[i + 2]
+            r3 += a[i + 3]
+            r4 += a[i + 4]
+            r5 += a[i + 5]
+            r6 += a[i + 6]
+            r7 += a[i + 7]
+            i += 8
+        s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            s += a[i]
+            i += 1
+        return s
+    half = n // 2
+    half -= half % 8
+    return _pairwise(a[:half]) + _pairwise(a[half:])
 
 
 def resample_closed(xy, n, weights=False):

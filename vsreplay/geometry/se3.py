@@ -8,6 +8,7 @@ velocity screw ``(v_x, v_y, v_z, w_x, w_y, w_z)``.
 
 import math
 
+import numba
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -67,10 +68,31 @@ def look_at(eye, target, roll=0.0, up=(0.0, 1.0, 0.0)):
 
 
 def invert(pose):
-    """Inverse of a rigid transform ``A2B -> B2A`` (exact, no matrix inversion)."""
-    T = _check.matrix(pose, (4, 4), "pose")
-    R, t = T[:3, :3], T[:3, 3]
-    return make_pose(R.T, -R.T @ t)
+    """Inverse of a rigid transform ``A2B -> B2A`` (exact, no matrix inversion).
+
+    Parameters
+    ----------
+    pose : array_like, shape (4, 4), float
+        ``[R | t]`` (m).
+
+    Returns
+    -------
+    ndarray, shape (4, 4), float64
+        ``[R^T | -R^T t]`` (m).
+    """
+    return _invert(_check.matrix(pose, (4, 4), "pose"))
+
+
+@numba.njit(cache=True)
+def _invert(T):
+    """:func:`invert` of a float64 (4, 4) pose, compiled (no checks)."""
+    out = np.zeros((4, 4))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = T[j, i]
+        out[i, 3] = -(T[0, i] * T[0, 3] + T[1, i] * T[1, 3] + T[2, i] * T[2, 3])
+    out[3, 3] = 1.0
+    return out
 
 
 def _v_matrix(w):
@@ -96,21 +118,66 @@ def exp(xi):
     -------
     pose : ndarray, shape (4, 4), float64
     """
-    xi = _check.matrix(xi, (6,), "xi")
-    w = xi[3:]
-    th2 = float(w @ w)
-    W = skew(w)
-    W2 = W @ W
-    if th2 < 1e-12:  # Taylor series, exact to double precision below 1e-6 rad
+    out = np.empty((4, 4))
+    _exp_into(_check.matrix(xi, (6,), "xi"), out)
+    return out
+
+
+def exp_many(xi):
+    """SE(3) exponentials of many twists (:func:`exp` of each row).
+
+    Parameters
+    ----------
+    xi : array_like, shape (B, 6), float
+        Rows ``(v, w)``: m, rad.
+
+    Returns
+    -------
+    poses : ndarray, shape (B, 4, 4), float64
+    """
+    xi = np.asarray(xi, dtype=np.float64)
+    if xi.ndim != 2 or xi.shape[1] != 6:
+        raise ValueError(f"xi: expected shape (B, 6), got {xi.shape}")
+    return _exp_rows(xi)
+
+
+@numba.njit(cache=True)
+def _exp_rows(xi):
+    """:func:`exp_many` of float64 rows (B, 6), compiled (no checks)."""
+    out = np.empty((xi.shape[0], 4, 4))
+    for b in range(xi.shape[0]):
+        _exp_into(xi[b], out[b])
+    return out
+
+
+@numba.njit(cache=True)
+def _exp_into(xi, out):
+    """Write ``exp(xi)`` of a float64 twist (6,) (m, rad) into ``out`` (4, 4).
+
+    ``R = I + a W + b W²``, ``t = v + b W v + c W² v`` with ``W = [w]x``, ``θ = |w|``,
+    ``a = sin θ / θ``, ``b = (1 - cos θ) / θ²``, ``c = (θ - sin θ) / θ³`` (their Taylor
+    series below ``θ = 1e-6``, exact to double precision there).
+    """
+    wx, wy, wz = xi[3], xi[4], xi[5]
+    th2 = wx * wx + wy * wy + wz * wz
+    if th2 < 1e-12:
         a, b, c = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
     else:
         th = math.sqrt(th2)
         sin, cos = math.sin(th), math.cos(th)
         a, b, c = sin / th, (1.0 - cos) / th2, (th - sin) / (th2 * th)
-    T = np.eye(4)
-    T[:3, :3] += a * W + b * W2
-    T[:3, 3] = xi[:3] + b * (W @ xi[:3]) + c * (W2 @ xi[:3])
-    return T
+    W = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+    for i in range(3):
+        Wv = 0.0
+        W2v = 0.0
+        for j in range(3):
+            W2 = W[i, 0] * W[0, j] + W[i, 1] * W[1, j] + W[i, 2] * W[2, j]
+            out[i, j] = (1.0 if i == j else 0.0) + (a * W[i, j] + b * W2)
+            Wv += W[i, j] * xi[j]
+            W2v += W2 * xi[j]
+        out[i, 3] = xi[i] + b * Wv + c * W2v
+    out[3, 0] = out[3, 1] = out[3, 2] = 0.0
+    out[3, 3] = 1.0
 
 
 def log(pose):

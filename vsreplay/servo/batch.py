@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsreplay.features.points import image_points, point_interaction_matrix
+from vsreplay.geometry import se3
 from vsreplay.servo import laws as L
 
 
@@ -23,28 +24,6 @@ def _inv_poses(T):
     out[:, :3, 3] = -np.einsum("bij,bj->bi", R, T[:, :3, 3])
     out[:, 3, 3] = 1.0
     return out
-
-
-def exp_batch(xi):
-    """SE(3) exponentials of twists ``xi`` (B, 6) -> poses (B, 4, 4) (Rodrigues)."""
-    v, w = xi[:, :3], xi[:, 3:]
-    th2 = np.einsum("bi,bi->b", w, w)
-    th = np.sqrt(th2)
-    small = th2 < 1e-12
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 1.0 - th2 / 6.0, np.sin(ths) / ths)
-    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ths)) / np.where(small, 1.0, th2))
-    c = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ths - np.sin(ths)) / (ths**3))
-    W = np.zeros((len(xi), 3, 3))
-    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    W2 = W @ W
-    T = np.zeros((len(xi), 4, 4))
-    T[:, :3, :3] = np.eye(3) + a[:, None, None] * W + b[:, None, None] * W2
-    T[:, :3, 3] = v + b[:, None] * np.einsum("bij,bj->bi", W, v) + \
-        c[:, None] * np.einsum("bij,bj->bi", W2, v)
-    T[:, 3, 3] = 1.0
-    return T
 
 
 def _ibvs(scene, obj2cam):
@@ -166,7 +145,7 @@ def run_batch(scene, law_name, cfg, initial_cam2world):
         if cfg.max_angular_speed_rad_s is not None:
             scale = np.minimum(scale, cfg.max_angular_speed_rad_s / np.maximum(ang, 1e-300))
         v = v * scale[:, None]
-        Tn = T[ig] @ exp_batch(v * cfg.dt_s)
+        Tn = T[ig] @ se3.exp_many(v * cfg.dt_s)
         path[ig] += np.linalg.norm(Tn[:, :3, 3] - T[ig][:, :3, 3], axis=1)
         peak_v[ig] = np.maximum(peak_v[ig], lin * scale)
         peak_w[ig] = np.maximum(peak_w[ig], ang * scale)

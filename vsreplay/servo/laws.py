@@ -7,9 +7,11 @@ their mean (:func:`interaction_estimate`). Rows whose error is not finite (a poi
 measured) are left out of the screw.
 """
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from vsreplay.errors import InputError
@@ -53,11 +55,25 @@ INTERACTIONS = ("current", "desired", "mean")
 @dataclass(frozen=True)
 class Context:
     """What a law knows besides the current measurement: the scene, the exact desired
-    measurement and constants derived from it once."""
+    measurement and constants derived from it once; ``memo`` keeps what a law's features
+    computed from the last measurement for its interaction matrix (see :func:`_shared`)."""
 
     scene: object
     desired: object
     constants: dict = field(default_factory=dict)
+    memo: dict = field(default_factory=dict, compare=False, repr=False)
+
+
+def _shared(ctx, key, meas, compute):
+    """``compute()`` of the Measurement ``meas``, done once for the features and the
+    interaction matrix of one step: kept in ``ctx.memo[key]`` with ``meas`` itself (the
+    same object, not an equal one), recomputed for any other measurement."""
+    kept = ctx.memo.get(key)
+    if kept is not None and kept[0] is meas:
+        return kept[1]
+    value = compute()
+    ctx.memo[key] = (meas, value)
+    return value
 
 
 @dataclass(frozen=True)
@@ -132,6 +148,10 @@ def _planar_constants(ctx):
 
 
 def _moments(meas, ctx):
+    return _shared(ctx, "moments", meas, lambda: _moments_of(meas, ctx))
+
+
+def _moments_of(meas, ctx):
     c = ctx.constants
     contour = meas.contour_px
     if contour is None:
@@ -155,20 +175,19 @@ def _hybrid_interaction(meas, s, ctx):
     return np.vstack([moment_interaction_matrix(m), thetau_interaction_matrix(s[3:])])
 
 
-def _twohalf_features(meas, ctx):
-    if meas.G is None:
-        return None
+def _twohalf(meas, ctx):
     c = ctx.constants
-    f = features_2half_d(meas.G, ctx.scene.camera, c["reference_px"], c["reference_depth"],
-                         c["reference_points_px"])
-    return f.s
+    return _shared(ctx, "2half-d", meas, lambda: features_2half_d(
+        meas.G, ctx.scene.camera, c["reference_px"], c["reference_depth"],
+        c["reference_points_px"]))
+
+
+def _twohalf_features(meas, ctx):
+    return None if meas.G is None else _twohalf(meas, ctx).s
 
 
 def _twohalf_interaction(meas, s, ctx):
-    c = ctx.constants
-    f = features_2half_d(meas.G, ctx.scene.camera, c["reference_px"], c["reference_depth"],
-                         c["reference_points_px"])
-    return interaction_matrix_2half_d(f)
+    return interaction_matrix_2half_d(_twohalf(meas, ctx))
 
 
 # --------------------------------------------------------------------------- seed 001
@@ -417,9 +436,116 @@ def screw(L_hat, error, gain):
     rank : int
         Rank of ``L̂`` over those rows (< 6: the screw is the minimum-norm one).
     """
-    ok = np.isfinite(error) & np.all(np.isfinite(L_hat), axis=1)
-    L, e = L_hat[ok], error[ok]
-    if len(e) == 0:
+    sol, rank = _least_squares(np.asarray(L_hat, dtype=np.float64),
+                               np.asarray(error, dtype=np.float64))
+    return -gain * sol, rank
+
+
+#: Above this ratio ``|r_66| / |r_11|`` of a column-pivoted QR of ``L̂`` (k >= 6 rows),
+#: ``σ_min / σ_max > 1e-8 / 52.5 > 1e-10``: ``σ_min >= 3 |r_66| / sqrt(4^6 + 35)``
+#: (Faddeev, Kublanovskaya and Faddeeva's bound for a pivoted QR) and ``σ_max <= sqrt(6)
+#: |r_11|`` (``|r_11|`` is the largest column norm), so gelsd's rank would be 6 and its
+#: solution the unique least-squares one, the QR's.
+_FULL_RANK_RATIO = 1e-8
+
+
+@numba.njit(cache=True)
+def _least_squares(L, e):
+    """Minimum-norm least-squares solution of ``L x = e`` over the rows where ``e`` and
+    ``L`` are finite, and the rank of ``L`` there (singular values below 1e-10 of the
+    largest dropped, as LAPACK's gelsd with that ``rcond``); ``(zeros(6), 0)`` when no row
+    is finite.
+
+    A matrix of 6 or more rows that a column-pivoted QR proves of full rank
+    (:data:`_FULL_RANK_RATIO`) is solved by that QR (the unique solution, a few
+    microseconds cheaper); any other by gelsd (``np.linalg.lstsq``).
+
+    Parameters
+    ----------
+    L : ndarray, shape (k, 6), float64
+    e : ndarray, shape (k,), float64
+
+    Returns
+    -------
+    x : ndarray, shape (6,), float64
+    rank : int
+    """
+    ok = np.isfinite(e)
+    for i in range(len(e)):
+        for j in range(6):
+            ok[i] = ok[i] and np.isfinite(L[i, j])
+    if not ok.any():
         return np.zeros(6), 0
-    sol, _, rank, _ = np.linalg.lstsq(L, e, rcond=1e-10)
-    return -gain * sol, int(rank)
+    if ok.sum() >= 6:
+        x, full = _pivoted_qr_solve(L[ok], e[ok])  # copies: the QR overwrites them
+        if full:
+            return x, 6
+    x, _, rank, _ = np.linalg.lstsq(L[ok], e[ok], rcond=1e-10)
+    return x, rank
+
+
+@numba.njit(cache=True)
+def _pivoted_qr_solve(A, b):
+    """Least squares ``A x = b`` by Householder QR with column pivoting (Businger-Golub).
+
+    Parameters
+    ----------
+    A : ndarray, shape (m, n), float64, m >= n (changed: becomes R and the reflectors)
+    b : ndarray, shape (m,), float64 (changed: becomes Q^T b)
+
+    Returns
+    -------
+    x : ndarray, shape (n,), float64
+        The solution, or zeros when not ``full``.
+    full : bool
+        ``|r_nn| > _FULL_RANK_RATIO |r_11|``: full rank, ``x`` valid.
+    """
+    m, n = A.shape
+    perm = np.arange(n)
+    for k in range(n):
+        p, best = k, -1.0  # the remaining column of largest norm below row k
+        for j in range(k, n):
+            s = 0.0
+            for i in range(k, m):
+                s += A[i, j] * A[i, j]
+            if s > best:
+                p, best = j, s
+        if p != k:
+            for i in range(m):
+                A[i, k], A[i, p] = A[i, p], A[i, k]
+            perm[k], perm[p] = perm[p], perm[k]
+        alpha = -math.sqrt(best) if A[k, k] > 0 else math.sqrt(best)
+        if alpha == 0.0:
+            return np.zeros(n), False
+        v0 = A[k, k] - alpha  # the reflector (v0, A[k+1:, k]), H = I - 2 v v^T / v^T v
+        vv = v0 * v0
+        for i in range(k + 1, m):
+            vv += A[i, k] * A[i, k]
+        A[k, k] = alpha
+        for j in range(k + 1, n):
+            _reflect(A[:, j], A[:, k], v0, vv, k)
+        _reflect(b, A[:, k], v0, vv, k)
+    if not abs(A[n - 1, n - 1]) > _FULL_RANK_RATIO * abs(A[0, 0]):
+        return np.zeros(n), False
+    z = np.empty(n)
+    for k in range(n - 1, -1, -1):
+        s = b[k]
+        for j in range(k + 1, n):
+            s -= A[k, j] * z[j]
+        z[k] = s / A[k, k]
+    x = np.empty(n)
+    for k in range(n):
+        x[perm[k]] = z[k]
+    return x, True
+
+
+@numba.njit(cache=True)
+def _reflect(y, col, v0, vv, k):
+    """``y[k:] -= 2 v (v . y[k:]) / vv`` for the reflector ``v = (v0, col[k+1:])``."""
+    d = v0 * y[k]
+    for i in range(k + 1, len(y)):
+        d += col[i] * y[i]
+    f = 2.0 * d / vv
+    y[k] -= f * v0
+    for i in range(k + 1, len(y)):
+        y[i] -= f * col[i]

@@ -11,10 +11,11 @@ real camera would (:func:`estimate`).
 from dataclasses import dataclass, replace
 
 import cv2
+import numba
 import numpy as np
 
 from vsreplay.geometry import se3
-from vsreplay.geometry.homography import plane_homography_px, plane_in_camera
+from vsreplay.geometry.homography import plane_homography_px
 
 PNP_SOLVERS = {"coplanar": "IPPE (cv2.SOLVEPNP_IPPE)", "general": "SQPnP (cv2.SOLVEPNP_SQPNP)"}
 
@@ -48,27 +49,69 @@ class Measurement:
 
 
 def project(camera, points_cam):
-    """Pixels (N, 2) of points (N, 3) in the camera frame (no checks: the twin's hot path)."""
-    K = camera.K
-    return points_cam[:, :2] / points_cam[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
+    """Pixels of points in the camera frame (no checks: the twin's hot path).
+
+    Parameters
+    ----------
+    camera : PinholeCamera
+    points_cam : ndarray, shape (N, 3), float64, m
+
+    Returns
+    -------
+    uv : ndarray, shape (N, 2), float64, px (``Z = 0`` gives infinities or NaN)
+    """
+    return project_px(np.asarray(points_cam, dtype=np.float64), camera.fx, camera.fy,
+                      camera.cx, camera.cy)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def project_px(points_cam, fx, fy, cx, cy):
+    """:func:`project` with the intrinsics given (px), compiled: ``u = X / Z f_x + c_x``,
+    ``v = Y / Z f_y + c_y`` of points (N, 3), m; returns (N, 2) px."""
+    uv = np.empty((points_cam.shape[0], 2))
+    for i in range(points_cam.shape[0]):
+        uv[i, 0] = points_cam[i, 0] / points_cam[i, 2] * fx + cx
+        uv[i, 1] = points_cam[i, 1] / points_cam[i, 2] * fy + cy
+    return uv
+
+
+@numba.njit(cache=True)
+def to_camera(obj2cam, points_obj):
+    """Points of the object frame in the camera frame, ``R p + t``, compiled (no checks).
+
+    Parameters
+    ----------
+    obj2cam : ndarray, shape (4, 4), float64
+    points_obj : ndarray, shape (N, 3), float64, m
+
+    Returns
+    -------
+    points_cam : ndarray, shape (N, 3), float64, m
+    """
+    out = np.empty((points_obj.shape[0], 3))
+    for i in range(points_obj.shape[0]):
+        for r in range(3):
+            out[i, r] = (points_obj[i, 0] * obj2cam[r, 0] + points_obj[i, 1] * obj2cam[r, 1]
+                         + points_obj[i, 2] * obj2cam[r, 2]) + obj2cam[r, 3]
+    return out
 
 
 def truth(scene, cam2world):
     """The exact :class:`Measurement` of ``scene`` seen from ``cam2world`` (4, 4)."""
     obj2cam = se3.invert(cam2world)
-    R, t = obj2cam[:3, :3], obj2cam[:3, 3]
+    cam = scene.camera
     pts_cam = pts_px = right_px = contour_px = G = None
     if scene.has_points:
-        pts_cam = scene.points_obj @ R.T + t
-        pts_px = project(scene.camera, pts_cam)
+        pts_cam = to_camera(obj2cam, scene.points_obj)
+        pts_px = project_px(pts_cam, cam.fx, cam.fy, cam.cx, cam.cy)
         if scene.stereo is not None:
-            right_px = project(scene.camera, pts_cam - (scene.stereo.baseline, 0.0, 0.0))
+            right_px = project(cam, pts_cam - (scene.stereo.baseline, 0.0, 0.0))
     if scene.planar:
-        contour_px = project(scene.camera, scene.contour_obj @ R.T + t)
-        desired2current = obj2cam @ scene.desired_cam2world
-        n_d, d_d = plane_in_camera(se3.invert(scene.desired_cam2world))
-        K = scene.camera.K
-        G = plane_homography_px(K, K, desired2current, n_d, d_d)
+        contour_px = project_px(to_camera(obj2cam, scene.contour_obj), cam.fx, cam.fy, cam.cx,
+                                cam.cy)
+        n_d, d_d = scene.desired_plane
+        K = scene.K
+        G = plane_homography_px(K, K, obj2cam @ scene.desired_cam2world, n_d, d_d)
     return Measurement(pts_px, right_px, contour_px, G, obj2cam, pts_cam)
 
 

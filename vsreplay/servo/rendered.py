@@ -20,11 +20,12 @@ A tracker that reports "lost" (or raises, or finds fewer dots than PnP needs) gi
 Measurement without features: the twin stops with "lost", or holds still when asked to.
 Every step's true frame truth is kept beside the measurement: the tracking error in px (the
 scorer's alignment error: mean distance of the visible tracked samples to their true
-positions), the occluded and in-view fractions. The rendered frames and their truth go to
-a dataset (format v1) written by the caller.
+positions; computed after the loop), the occluded and in-view fractions. The rendered
+frames and their truth go to a dataset (format v1) written by the caller.
 """
 
 import time
+from functools import partial
 
 import numpy as np
 
@@ -237,9 +238,11 @@ class RenderedSource:
             if out.status == LOST or out.contour_px is None:
                 return self._lost(_tracking_error(out.contour_px, truth))
             contour, H = out.contour_px, out.homography
-        err = _tracking_error(contour, truth)
-        self.last_info = {"tracking_error_px": err, "tracker_lost": False}
         self._last_contour = np.array(contour, dtype=np.float64)
+        # the error against the truth is a record, not a measurement: evaluated after the
+        # loop (see run_servo), off the step's critical path
+        self.last_info = {"tracking_error_px": partial(_tracking_error, self._last_contour,
+                                                       truth), "tracker_lost": False}
         step = contour_step(len(contour))
         G = None
         if H is not None and np.all(np.isfinite(H)):

@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from vsreplay.errors import InputError
 from vsreplay.geometry import _check, se3
+from vsreplay.servo.kinematics import damped_least_squares, limit_margins, manipulability_of
 
 URDF_DIR = Path(__file__).parent / "urdf"
 
@@ -241,8 +242,7 @@ class Robot:
         v = _check.matrix(v_cam, (6,), "v_cam")
         if not (np.isfinite(damping) and damping >= 0):
             raise ValueError(f"damping: expected a finite value >= 0, got {damping}")
-        J = self.jacobian(q)
-        return J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), v)
+        return damped_least_squares(self.jacobian(q), v, float(damping))
 
     def manipulability(self, q):
         """Yoshikawa's manipulability ``sqrt(det(J J^T))`` (float, 0 at a singularity).
@@ -252,8 +252,7 @@ class Robot:
         q : array_like, shape (dof,), float
             Joint positions, rad or m.
         """
-        J = self.jacobian(q)
-        return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+        return manipulability_of(self.jacobian(q))
 
     def limit_margin(self, q):
         """Normalised distance of each joint to its nearest limit.
@@ -269,8 +268,7 @@ class Robot:
             ``min(q - q_min, q_max - q) / (q_max - q_min)``: 0.5 at mid-range, 0 on a
             limit, negative outside.
         """
-        q = self._q(q)
-        return np.minimum(q - self.q_min, self.q_max - q) / (self.q_max - self.q_min)
+        return limit_margins(self._q(q), self.q_min, self.q_max)
 
     def inverse_kinematics(self, cam2world, q0=None, max_iter=100):
         """Joint positions putting the camera at ``cam2world``, inside the joint limits.

@@ -1,10 +1,13 @@
 """What the servo twin looks at: the camera, the target's geometry and the desired view."""
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
+from vsreplay.geometry import se3
 from vsreplay.geometry.camera import PinholeCamera, StereoRig
+from vsreplay.geometry.homography import plane_in_camera
 
 
 @dataclass(frozen=True)
@@ -43,6 +46,21 @@ class ServoScene:
     @property
     def has_points(self):
         return self.points_obj is not None and len(self.points_obj) >= 3
+
+    @cached_property
+    def desired_plane(self):
+        """``(n, d)``: unit normal (3,) and distance (m) of the target plane ``z = 0`` in
+        the desired camera frame, ``n^T X = d`` (computed once)."""
+        n, d = plane_in_camera(se3.invert(self.desired_cam2world))
+        n.flags.writeable = False
+        return n, d
+
+    @cached_property
+    def K(self):
+        """The camera's intrinsic matrix (3, 3), px (computed once)."""
+        K = self.camera.K
+        K.flags.writeable = False
+        return K
 
     @property
     def points_coplanar(self):

@@ -13,9 +13,11 @@ too low a rank ("degenerate"), or the step cap.
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from vsreplay.geometry import se3
+from vsreplay.servo import kinematics as K
 from vsreplay.servo import laws as L
 from vsreplay.servo import measure
 
@@ -193,29 +195,70 @@ class NoisySource:
         return meas
 
 
-def _true_image(scene, true):
+def _true_image(scene, true, centroid_obj):
     """From the exact Measurement ``true``: image positions of the features (the points,
-    or 8 samples of a planar outline) and of the centroid in the left image, and the
-    smallest margin (px) of any feature (every outline sample; both images of a stereo
-    rig) to the image border (-inf when one is behind the camera)."""
-    R, t = true.obj2cam[:3, :3], true.obj2cam[:3, 3]
-    model = scene.points_obj if scene.has_points else scene.contour_obj
-    uv = true.points_px if scene.has_points else true.contour_px
-    cam = scene.camera
-    centroid = measure.project(cam, (model.mean(axis=0) @ R.T + t)[None])[0]
-    all_uv = uv if true.points_right_px is None else np.vstack([uv, true.points_right_px])
-    if np.any(model @ R[2] + t[2] <= 0):
-        margin = -np.inf
+    or 8 samples of a planar outline) and of the centroid ``centroid_obj`` (3,) m in the
+    left image, and the smallest margin (px) of any feature (every outline sample; both
+    images of a stereo rig) to the image border (-inf when one is behind the camera)."""
+    if scene.has_points:
+        model, uv = scene.points_obj, true.points_px
     else:
-        margin = float(np.min(np.minimum.reduce([
-            all_uv[:, 0] + 0.5, cam.width - 0.5 - all_uv[:, 0],
-            all_uv[:, 1] + 0.5, cam.height - 0.5 - all_uv[:, 1]])))
+        model, uv = scene.contour_obj, true.contour_px
+    cam = scene.camera
+    all_uv = uv if true.points_right_px is None else np.vstack([uv, true.points_right_px])
+    centroid, margin = _image_figures(model, centroid_obj, true.obj2cam, all_uv, cam.fx,
+                                      cam.fy, cam.cx, cam.cy, cam.width, cam.height)
     if not scene.has_points:
         uv = uv[:: max(1, len(uv) // 8)][:8]
     return uv, centroid, margin
 
 
+@numba.njit(cache=True)
+def _image_figures(model, centroid_obj, obj2cam, uv, fx, fy, cx, cy, width, height):
+    """The image position (2,) px of ``centroid_obj`` (3,) m and :func:`_border_margin`."""
+    c = measure.project_px(measure.to_camera(obj2cam, centroid_obj.reshape(1, 3)), fx, fy,
+                           cx, cy)
+    return c[0], _border_margin(model, obj2cam, uv, width, height)
+
+
+@numba.njit(cache=True)
+def _border_margin(model, obj2cam, uv, width, height):
+    """Smallest distance (px) of the image positions ``uv`` (N, 2) to the image border
+    (``-0.5 <= u < width - 0.5``; negative: outside; NaN if any position is NaN), or
+    -inf when a point of ``model`` (M, 3), m, is not in front of the camera ``obj2cam``
+    (4, 4)."""
+    for i in range(model.shape[0]):
+        z = (model[i, 0] * obj2cam[2, 0] + model[i, 1] * obj2cam[2, 1]
+             + model[i, 2] * obj2cam[2, 2]) + obj2cam[2, 3]
+        if z <= 0:
+            return -np.inf
+    m = np.inf
+    for i in range(uv.shape[0]):
+        u, v = uv[i, 0], uv[i, 1]
+        for d in (u + 0.5, width - 0.5 - u, v + 0.5, height - 0.5 - v):
+            if d < m or d != d:  # NaN propagates, as in NumPy's minimum
+                m = d
+            if m != m:
+                return m
+    return m
+
+
+@numba.njit(cache=True)
+def _finite_norm(e):
+    """``(‖e‖, n)`` over the ``n`` finite entries of ``e`` (k,) (0.0 when none is)."""
+    sq, n = 0.0, 0
+    for x in e:
+        if np.isfinite(x):
+            sq += x * x
+            n += 1
+    return np.sqrt(sq), n
+
+
 def _saturate(v, cfg):
+    """The screw ``v`` (6,) scaled as a whole so that neither its linear (m/s) nor its
+    angular (rad/s) speed exceeds the configured maximum."""
+    if cfg.max_linear_speed_m_s is None and cfg.max_angular_speed_rad_s is None:
+        return v
     scale = 1.0
     lin, ang = np.linalg.norm(v[:3]), np.linalg.norm(v[3:])
     if cfg.max_linear_speed_m_s is not None and lin > cfg.max_linear_speed_m_s:
@@ -223,16 +266,6 @@ def _saturate(v, cfg):
     if cfg.max_angular_speed_rad_s is not None and ang > cfg.max_angular_speed_rad_s:
         scale = min(scale, cfg.max_angular_speed_rad_s / ang)
     return v * scale
-
-
-class _Recorder:
-    def __init__(self):
-        self.rows = {k: [] for k in ("t", "pose", "v", "s", "e", "en", "q", "img", "cen",
-                                     "margin", "jm", "manip", "event", "s_true", "info")}
-
-    def add(self, **kw):
-        for k, v in kw.items():
-            self.rows[k].append(v)
 
 
 class Controller:
@@ -260,12 +293,15 @@ class Controller:
                              f"{self.which!r}")
 
     def error(self, meas):
-        """``(s, e, ‖e‖)`` of a Measurement; ``e`` None when nothing could be computed."""
+        """``(s, e, ‖e‖)`` of a Measurement; ``e`` None when nothing could be computed
+        (``‖e‖`` over the finite entries of ``e``; NaN when ``e`` is None)."""
         s = self.law.features(meas, self.ctx)
-        e = None if s is None else self.law.error_of(s, self.s_star)
-        if e is not None and not np.isfinite(e).any():
-            e = None  # nothing measured
-        en = np.nan if e is None else float(np.linalg.norm(e[np.isfinite(e)]))
+        if s is None:
+            return None, None, np.nan
+        e = self.law.error_of(s, self.s_star)
+        en, n = _finite_norm(e)
+        if n == 0:
+            return s, None, np.nan  # nothing measured
         return s, e, en
 
     def screw(self, meas, s, e, en):
@@ -277,7 +313,7 @@ class Controller:
             return np.zeros(6), "lost"
         v, rank = L.screw(L.interaction_estimate(L_cur, self.L_star, self.which), e,
                           self.cfg.gain_at(en))
-        if rank < min(int(np.isfinite(e).sum()), 6):  # L̂ numerically rank-deficient
+        if rank < min(int(np.count_nonzero(np.isfinite(e))), 6):  # L̂ rank-deficient
             return np.zeros(6), "degenerate"
         return v, ""
 
@@ -289,8 +325,10 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
     ----------
     scene : ServoScene
     law : Law
-    source : TruthSource or NoisySource
-        Gives the camera's Measurement from the exact one of each step.
+    source : TruthSource, NoisySource, RenderedSource, ReplayErrorSource
+        Gives the camera's Measurement from the exact one of each step (``measure``); may
+        say more of the step in a dict ``last_info`` of floats or of callables without
+        arguments giving one (evaluated after the loop), recorded as ``source_info``.
     cfg : ServoConfig
     initial : ndarray, shape (4, 4) (free camera: the initial ``cam2world``) or (n,)
         (a robot: its initial joint positions)
@@ -304,27 +342,25 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
     ServoResult
     """
     ctrl = Controller(scene, law, cfg)
-    state = np.array(initial, dtype=np.float64)
-    rec = _Recorder()
+    state = np.array(initial, dtype=np.float64)  # never changed in place: recorded as is
+    rows = []
     below, e0, reason, converged_at = 0, None, "step_cap", None
     exact = isinstance(source, TruthSource)
+    centroid_obj = (scene.points_obj if scene.has_points else scene.contour_obj).mean(axis=0)
     v_prev = np.zeros(6)
     for k in range(cfg.max_steps + 1):
-        q_k = state.copy()
-        cam2world = robot.cam2world(state) if robot is not None else state
+        q_k, cam2world, J, jm, manip = state, state, None, np.nan, np.nan
+        if robot is not None:
+            cam2world, J = robot.cam2world(state), robot.jacobian(state)
+            jm, manip = float(robot.limit_margin(state).min()), K.manipulability_of(J)
         true = measure.truth(scene, cam2world)  # once a step: the record's and the source's
-        uv, centroid, margin = _true_image(scene, true)
-        jm = float(np.min(robot.limit_margin(state))) if robot is not None else np.nan
-        manip = robot.manipulability(state) if robot is not None else np.nan
+        uv, centroid, margin = _true_image(scene, true, centroid_obj)
         meas = source.measure(true, StepState(k, k * cfg.dt_s, cam2world, v_prev))
         s, e, en = ctrl.error(meas)
-        # the true features of a measuring source are computed after the loop (below):
-        # bookkeeping, not control, kept out of the step's latency
-        s_true = s if exact else true
-        event, v, hold = "", np.zeros(6), False
+        event, v, hold = "", None, False
         if e is None and cfg.on_lost == "hold":
             hold, event = True, "lost_hold"
-        elif e is None or not np.isfinite(en):
+        elif e is None or not math.isfinite(en):
             reason = "lost" if e is None else "diverged"
         else:
             e0 = max(en, 1e-300) if e0 is None else e0
@@ -342,34 +378,69 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
         if not stop and not hold:
             v, status = ctrl.screw(meas, s, e, en)
             if status:
-                reason, stop = status, True
+                reason, stop, v = status, True, None
         if not stop and not hold:
             v = _saturate(v, cfg)
             if robot is None:
                 state = state @ se3.exp(v * cfg.dt_s)
             else:
-                state, v, event, hit = _robot_step(robot, state, v, cfg)
+                state, v, event, hit = _robot_step(robot, state, J, v, cfg)
                 if hit:
-                    reason, stop, v = "joint_limit", True, np.zeros(6)
+                    reason, stop, v = "joint_limit", True, None
         if stop:
             event = reason
-        rec.add(t=k * cfg.dt_s, pose=cam2world, v=v, s=s if s is not None else
-                np.full_like(ctrl.s_star, np.nan), e=e if e is not None else
-                np.full_like(ctrl.s_star, np.nan), en=en, q=None if robot is None else q_k,
-                img=uv, cen=centroid,
-                margin=margin, jm=jm, manip=manip, event=event,
-                s_true=s_true,
-                info=dict(getattr(source, "last_info", None) or {}))
+        v = np.zeros(6) if v is None else v
+        info = getattr(source, "last_info", None)
+        # the true features of a measuring source are computed after the loop, from the
+        # exact Measurement kept here: bookkeeping, not control, kept out of the step
+        rows.append((k * cfg.dt_s, cam2world, v, s, e, en, q_k, uv, centroid, margin, jm,
+                     manip, event, s if exact else true, dict(info) if info else None))
         v_prev = v
         if progress is not None:
             progress(1)
         if stop:
             break
-    rec.rows["s_true"] = [_true_features(ctrl, x) for x in rec.rows["s_true"]]
-    result = _result(rec, reason, ctrl.s_star, robot is not None, converged_at if reason ==
-                     "converged" else None)
+    result = _result(rows, ctrl, reason, robot is not None,
+                     converged_at if reason == "converged" else None)
     result.source_arrays = source.arrays() if hasattr(source, "arrays") else {}
     return result
+
+
+def _robot_step(robot, q, J, v, cfg):
+    """Joint velocities for the screw ``v`` by the damped pseudo-inverse of ``J`` (the
+    Jacobian at ``q``), saturated as a whole by the joint speed limits; returns the next
+    joint positions, the screw actually applied, the event and whether a joint limit
+    stops the run."""
+    dq = K.damped_least_squares(J, v, cfg.damping)
+    q_next, dq, outcome = K.joint_step(q, dq, robot.dq_max, robot.q_min, robot.q_max,
+                                       cfg.dt_s, cfg.joint_limits == "clamp")
+    if outcome == K.STEP_HIT:
+        return q, np.zeros(6), "joint_limit", True
+    return q_next, J @ dq, "joint_clamped" if outcome == K.STEP_CLAMPED else "", False
+
+
+#: Columns of a run's rows (see :func:`run_servo`), in order.
+_COLUMNS = ("t", "pose", "v", "s", "e", "en", "q", "img", "cen", "margin", "jm", "manip",
+            "event", "s_true", "info")
+
+
+def _result(rows, ctrl, reason, has_robot, converged_at):
+    """The :class:`ServoResult` of a run's rows (one tuple of :data:`_COLUMNS` a step)."""
+    r = dict(zip(_COLUMNS, zip(*rows, strict=True), strict=True))
+    nan = np.full_like(ctrl.s_star, np.nan)
+    return ServoResult(
+        stop_reason=reason, steps=len(rows) - 1, t_s=np.array(r["t"]),
+        cam2world=np.array(r["pose"]), screw=np.array(r["v"]),
+        s=np.array([nan if x is None else x for x in r["s"]]),
+        s_star=np.asarray(ctrl.s_star),
+        error=np.array([nan if x is None else x for x in r["e"]]),
+        error_norm=np.array(r["en"]), q=np.array(r["q"]) if has_robot else None,
+        image_px=np.array(r["img"]), centroid_px=np.array(r["cen"]),
+        border_margin_px=np.array(r["margin"]), joint_margin=np.array(r["jm"]),
+        manipulability=np.array(r["manip"]), events=list(r["event"]),
+        converged_at=converged_at, s_true=np.array([_true_features(ctrl, x)
+                                                    for x in r["s_true"]]),
+        source_info=_info_columns(r["info"]))
 
 
 def _true_features(ctrl, x):
@@ -380,39 +451,14 @@ def _true_features(ctrl, x):
     return np.full_like(ctrl.s_star, np.nan) if x is None else x
 
 
-def _robot_step(robot, q, v, cfg):
-    """Joint velocities for the screw ``v`` (saturated as a whole by the joint speed
-    limits), the next joint positions and the screw actually applied."""
-    dq = robot.joint_velocities(q, v, damping=cfg.damping)
-    ratio = np.max(np.abs(dq) / robot.dq_max)
-    if ratio > 1.0:
-        dq = dq / ratio
-    q_next = q + dq * cfg.dt_s
-    event, hit = "", False
-    outside = (q_next < robot.q_min) | (q_next > robot.q_max)
-    if outside.any():
-        if cfg.joint_limits == "stop":
-            return q, np.zeros(6), "joint_limit", True
-        q_next = np.clip(q_next, robot.q_min, robot.q_max)
-        dq = (q_next - q) / cfg.dt_s
-        event = "joint_clamped"
-    return q_next, robot.jacobian(q) @ dq, event, hit
-
-
-def _result(rec, reason, s_star, has_robot, converged_at):
-    r = rec.rows
-    return ServoResult(
-        stop_reason=reason, steps=len(r["t"]) - 1, t_s=np.array(r["t"]),
-        cam2world=np.array(r["pose"]), screw=np.array(r["v"]), s=np.array(r["s"]),
-        s_star=np.asarray(s_star), error=np.array(r["e"]), error_norm=np.array(r["en"]),
-        q=np.array(r["q"]) if has_robot else None, image_px=np.array(r["img"]),
-        centroid_px=np.array(r["cen"]), border_margin_px=np.array(r["margin"]),
-        joint_margin=np.array(r["jm"]), manipulability=np.array(r["manip"]),
-        events=list(r["event"]), converged_at=converged_at, s_true=np.array(r["s_true"]),
-        source_info=_info_columns(r["info"]))
-
-
 def _info_columns(infos):
-    """Per-step dicts of the source's record as columns (NaN where a step has no value)."""
+    """Per-step dicts of the source's record as columns (NaN where a step has none); a
+    value may be deferred, a callable without arguments: it is called here, after the
+    loop (a source's bookkeeping kept out of the step, e.g. a tracking error)."""
+    infos = [d or {} for d in infos]
     keys = sorted({k for d in infos for k in d})
-    return {k: np.array([float(d.get(k, np.nan)) for d in infos]) for k in keys}
+    return {k: np.array([float(_value(d.get(k, np.nan))) for d in infos]) for k in keys}
+
+
+def _value(x):
+    return x() if callable(x) else x
