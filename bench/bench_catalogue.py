@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from vsreplay.dataset import open_dataset
+from vsreplay.outputs import interrupt_on_sigterm
 from vsreplay.replay.runner import run_tracker
 from vsreplay.replay.scoring import frame_table, make_tracker_factory, summarize
 from vsreplay.synth.generate import generate, with_image_size
@@ -83,6 +84,7 @@ def score(ds, tracker):
 
 
 def main():
+    interrupt_on_sigterm()  # a killed run removes its partial dataset
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", nargs="+", help="default: every planar catalogue scenario")
     ap.add_argument("--sizes", nargs="+", default=["320x240", "640x480", "1280x960"])

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vsreplay.outputs import interrupt_on_sigterm
 from vsreplay.sweeps.run import run_sweep
 from vsreplay.sweeps.spec import parse_sweep_spec
 
@@ -38,6 +39,7 @@ def throughput(spec, workers, root):
 
 
 def main():
+    interrupt_on_sigterm()  # a killed run removes its partial dataset
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--sequences", type=int, default=12)

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vsreplay.outputs import interrupt_on_sigterm
 from vsreplay.synth.generate import generate
 from vsreplay.synth.scenarios import load_scenario
 from vsreplay.synth.session import RenderSession
@@ -72,6 +73,7 @@ def peak_rss_mib(scenario, frames, root):
 
 
 def main():
+    interrupt_on_sigterm()  # a killed run removes its partial dataset
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="book-clutter-shadows")
     ap.add_argument("--frames", type=int, default=60)

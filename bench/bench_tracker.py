@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from vsreplay.dataset import open_dataset
+from vsreplay.outputs import interrupt_on_sigterm
 from vsreplay.replay.runner import run_tracker
 from vsreplay.replay.scoring import frame_table, make_tracker_factory, stage_timing, summarize
 from vsreplay.synth.generate import generate
@@ -88,6 +89,7 @@ def bench_dataset(ds, rounds):
 
 
 def main():
+    interrupt_on_sigterm()  # a killed run removes its partial dataset
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", nargs="+", default=["book-clean"])
     ap.add_argument("--frames", type=int, default=60)

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -196,6 +197,25 @@ def test_sigterm_removes_the_partial_folder(tmp_path):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and b"interrupted" in err
     assert not out.exists() and not _partial_dirs(tmp_path, "termed")
+
+
+def test_sigterm_to_a_benchmark_removes_its_partial_dataset(tmp_path):
+    """The benchmarks generate datasets into a cache; killed with SIGTERM while one is
+    being written, they leave no hidden partial folder behind (the CLI's rule)."""
+    bench = Path(__file__).resolve().parents[1] / "bench" / "bench_catalogue.py"
+    cache = tmp_path / "cache"
+    cmd = [sys.executable, str(bench), "--scenario", "book-clean", "--sizes", "320x240",
+           "--frames", "40", "--trackers", "seed", "--cache", str(cache)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list(cache.glob(".*.partial-*")):
+        time.sleep(0.05)
+    assert list(cache.glob(".*.partial-*")), "the benchmark never started writing"
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode != 0 and b"KeyboardInterrupt" in err
+    assert not list(cache.glob(".*.partial-*")) and not list(cache.glob("book-clean-*"))
 
 
 # --------------------------------------------------------------------------- image folders

@@ -7,7 +7,6 @@ on stderr naming the file, field or frame).
 import argparse
 import json
 import os
-import signal
 import sys
 from pathlib import Path
 
@@ -752,14 +751,12 @@ _COMMANDS = {"demo": cmd_demo, "score": cmd_score, "report": cmd_report, "gate":
              "validate": cmd_validate, "info": cmd_info}
 
 
-def _terminate(signum, frame):
-    raise KeyboardInterrupt
-
-
 def main(argv=None):
     """Entry point of the ``vsreplay`` command; returns the exit status."""
     args = _parser().parse_args(argv)
-    signal.signal(signal.SIGTERM, _terminate)  # clean up partial output on kill -TERM
+    from vsreplay.outputs import interrupt_on_sigterm
+
+    interrupt_on_sigterm()  # clean up partial output on kill -TERM
     name = args.synth_command if args.command == "synth" else args.command
     try:
         rc = _COMMANDS[name](args)

@@ -22,6 +22,7 @@ import fcntl
 import json
 import os
 import shutil
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +31,18 @@ from vsreplay.errors import InputError
 
 MARKER = ".vsreplay-partial"
 """File inside every partial folder: what vsreplay created and may delete."""
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def interrupt_on_sigterm():
+    """Make ``kill -TERM`` raise :class:`KeyboardInterrupt` in the main thread, as
+    Ctrl-C does, so that a writer killed that way still removes its partial folder
+    (rule 4) instead of leaving it for the next run to clear. Every entry point that
+    writes (the CLI, the benchmarks) calls it first."""
+    signal.signal(signal.SIGTERM, _interrupt)
 
 
 def single_component(name, what):
