@@ -1,7 +1,7 @@
 """Rendered servo steps per second against the renderer's own frames per second, same run.
 
     .venv/bin/python bench/bench_rendered_servo.py [--scenario book-hybrid-rendered]
-        [--steps 80] [--rounds 3] [--no-frames]
+        [--steps 80] [--rounds 6] [--no-frames]
 
 - renderer: :meth:`RenderSession.render` alone at the camera poses of the servo run (warm
   renderer, same scene; no noise, tracking, control or writing): the most a rendered
@@ -12,8 +12,14 @@
 
 Both are medians of per-frame (per-step) wall times, so a spike of this shared machine's
 load moves them little; the servo's step time is the interval between two renders (the
-source's ``step_ms``), the first step (the tracker's start) left out. Rounds alternate the
-two; each prints both rates and their ratio (the issue's goal: >= 0.8).
+source's ``step_ms``), the first steps (the tracker's start) left out. A first servo run,
+not counted, warms the caches and gives the poses (the run is deterministic: every round
+takes the same ones); then the renderer alone and the servo alternate, and each servo run
+is compared with the mean of the renderer's medians just before and just after it, so that
+the machine's drift over a round (it is shared: its speed moves by tens of per cent within
+minutes) cancels to first order. Each round prints both rates and their ratio (the issue's
+goal: >= 0.8) and the step's parts; at the end, the median ratio over the rounds and the
+ratio of the pooled medians.
 """
 
 import argparse
@@ -23,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vsreplay.outputs import interrupt_on_sigterm
 from vsreplay.servo import runs
 from vsreplay.servo import spec as servo_spec
 from vsreplay.servo.spec import load_servo_spec
@@ -59,24 +66,38 @@ def render_ms(name, poses):
 
 
 def main():
+    interrupt_on_sigterm()  # a killed run removes its partial frames dataset
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="book-hybrid-rendered")
     ap.add_argument("--steps", type=int, default=80)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=6)
     ap.add_argument("--no-frames", action="store_true", help="do not write the frames")
     args = ap.parse_args()
+    frames = not args.no_frames
     with tempfile.TemporaryDirectory() as root:
-        ratios = []
+        *_, poses = servo_step_ms(args.scenario, args.steps, root, frames)  # warm-up
+        ratios, steps, alones = [], [], []
+        before = render_ms(args.scenario, poses)
         for r in range(args.rounds):
-            step, rend_noise, track, poses = servo_step_ms(args.scenario, args.steps, root,
-                                                           not args.no_frames)
-            alone = render_ms(args.scenario, poses)
+            step, rend_noise, track, poses_r = servo_step_ms(args.scenario, args.steps, root,
+                                                             frames)
+            if not np.array_equal(poses_r, poses):
+                raise RuntimeError("the servo run took other poses than the warm-up's")
+            after = render_ms(args.scenario, poses)
+            alone = 0.5 * (before + after)  # the renderer just before and just after
             ratios.append(alone / step)
+            steps.append(step)
+            alones.append(alone)
             print(f"round {r + 1}: renderer {1e3 / alone:5.1f} frames/s | rendered servo "
                   f"{1e3 / step:5.1f} steps/s | ratio {alone / step:.2f} (per step "
                   f"{step:.1f} ms: render + noise {rend_noise:.1f}, track {track:.1f}, the "
-                  f"rest {step - rend_noise - track:.1f}; render alone {alone:.1f})")
-        print(f"median ratio {np.median(ratios):.2f} (goal >= 0.8)")
+                  f"rest {step - rend_noise - track:.1f}; render alone {alone:.1f}: "
+                  f"{before:.1f} before, {after:.1f} after)", flush=True)
+            before = after
+        print(f"median ratio {np.median(ratios):.2f} over {args.rounds} rounds (range "
+              f"{min(ratios):.2f}-{max(ratios):.2f}); median step {np.median(steps):.1f} ms, "
+              f"render alone {np.median(alones):.1f} ms, their ratio "
+              f"{np.median(alones) / np.median(steps):.2f} (goal >= 0.8)")
 
 
 if __name__ == "__main__":

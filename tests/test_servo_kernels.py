@@ -274,3 +274,58 @@ def test_pairwise_sum_rounds_like_numpys():
     for n in (0, 1, 7, 8, 9, 16, 100, 128, 129, 255, 1000, 5000):
         a = rng.normal(size=n) * 10.0 ** rng.integers(-8, 8, n)
         assert polygon._pairwise(a) == pytest.approx(a.sum(), rel=1e-15, abs=1e-300)
+
+
+def _unit_axes(rng, n):
+    a = rng.normal(size=(n, 3))
+    return a / np.linalg.norm(a, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-300, 1e-12, 1e-9, 1e-6, 9.99e-4, 1e-3, 1.001e-3,
+                                   0.5, 2.0, np.pi - 1e-3, np.pi - 1e-6, np.pi - 1e-9,
+                                   np.pi - 1e-12, np.pi])
+def test_thetau_is_scipys_rotation_vector_bit_for_bit(angle):
+    # the reference is SciPy's Rotation.from_matrix(R).as_rotvec() (what the kernel replaced
+    # in the homography decomposition and the pose features): the same float64 bits, so a
+    # servo run's numbers do not move; near 0 (SciPy's Taylor series below 1e-3 rad) and π
+    # (the quaternion's sign choice) too, for matrices from SciPy and from se3.exp
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(RNG_SEED)
+    w = _unit_axes(rng, 200) * angle
+    mats = np.concatenate([Rotation.from_rotvec(w).as_matrix(),
+                           se3.exp_many(np.column_stack([np.zeros((200, 3)), w]))[:, :3, :3]])
+    for R in mats:
+        ref = Rotation.from_matrix(R).as_rotvec()
+        out = np.empty(3)
+        assert se3._thetau_into(R, out)  # the compiled path, not SciPy's
+        np.testing.assert_array_equal(out, ref)
+        np.testing.assert_array_equal(se3.thetau(R.T), Rotation.from_matrix(R.T).as_rotvec())
+        # and the angle itself, to 1e-12 rad (π: either direction of the axis)
+        assert abs(np.linalg.norm(se3.thetau(R)) - angle) < 1e-12
+
+
+def test_thetau_matches_scipy_on_random_rotations_and_hands_it_the_rest():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(RNG_SEED)
+    mats = Rotation.random(20000, random_state=RNG_SEED).as_matrix()
+    fast = 0
+    for R in mats:
+        fast += se3._thetau_into(R, np.empty(3))
+        np.testing.assert_array_equal(se3.thetau(R), Rotation.from_matrix(R).as_rotvec())
+    assert fast == len(mats)
+    # the axis-aligned half turns and the identity (ties in the quaternion's choice)
+    for R in (np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]),
+              np.diag([-1.0, -1.0, 1.0])):
+        np.testing.assert_array_equal(se3.thetau(R), Rotation.from_matrix(R).as_rotvec())
+    # not quite orthogonal (as a decomposed homography's R): SciPy's own answer, through its
+    # orthogonalisation where it applies one
+    for eps in (1e-16, 1e-14, 1e-12, 1e-9, 1e-6):
+        for R in mats[:500]:
+            M = R + eps * rng.normal(size=(3, 3))
+            np.testing.assert_array_equal(se3.thetau(M), Rotation.from_matrix(M).as_rotvec())
+    with pytest.raises(ValueError, match="determinant"):
+        se3.thetau(-np.eye(3))
+    with pytest.raises(ValueError, match=r"expected shape \(3, 3\)"):
+        se3.thetau(np.eye(4))

@@ -75,3 +75,73 @@ def test_dataset_generation_goes_through_the_session(tmp_path):
         for k in range(3):
             img = session.finish(k, session.render(session.plan(k, poses[k])))[0]
             assert encode_png(img) == (ds_path / "frames" / f"{k:06d}.png").read_bytes()
+
+
+def _plan_or_error(session, k, cam2world, **kwargs):
+    from vsreplay.errors import SpecError
+
+    try:
+        return session.plan(k, cam2world, **kwargs), None
+    except SpecError as e:
+        return None, str(e)
+
+
+@pytest.mark.parametrize("name", ["occlusion-sweep", "stereo-square", "tetrahedron-table1",
+                                  "book-clutter-shadows"])
+def test_a_deferred_truth_is_the_truth_and_fails_where_it_fails(name):
+    # the servo's plans defer the truth (computed after the loop): the same row, contour and
+    # flags as a plan computed at once, at poses on the trajectory and at random poses near
+    # the target, some of them with the target (or a dot, or its right view) behind the
+    # camera: the same SpecError then, raised by plan() itself
+    from vsreplay.geometry import se3
+
+    spec, _ = load_scenario(name, ["frames=11"])
+    session = RenderSession(with_image_size(spec, 160, 120))
+    rng = np.random.default_rng(5)
+    poses = [session.trajectory_pose(k) for k in (0, 5, 10)]
+    poses += [poses[0] @ se3.exp(np.concatenate([rng.normal(0, 0.15, 3), rng.normal(0, 0.8, 3)]))
+              for _ in range(40)]
+    failed = 0
+    for k, P in enumerate(poses):
+        eager, error = _plan_or_error(session, k, P)
+        lazy, lazy_error = _plan_or_error(session, k, P, defer_truth=True)
+        assert lazy_error == error
+        if error is not None:
+            failed += 1
+            continue
+        assert lazy._truth is None  # not computed yet
+        truth = lazy.truth
+        assert lazy.truth is truth  # computed once, kept
+        assert truth.row == eager.truth.row
+        np.testing.assert_array_equal(truth.contour_uv, eager.truth.contour_uv)
+        np.testing.assert_array_equal(truth.contour_flags, eager.truth.contour_flags)
+        assert lazy.occluder_poses.keys() == eager.occluder_poses.keys()
+        for n in lazy.occluder_poses:
+            np.testing.assert_array_equal(lazy.occluder_poses[n], eager.occluder_poses[n])
+    assert 0 < failed < len(poses)
+
+
+def test_a_deferred_truth_is_computed_once_whichever_thread_asks():
+    import threading
+    import time
+
+    from vsreplay.synth.session import FramePlan
+
+    calls = []
+
+    def make():
+        calls.append(threading.current_thread().name)
+        time.sleep(0.05)
+        return "truth"
+
+    plan = FramePlan(3, 0.12, np.eye(4), {}, make_truth=make)
+    got = []
+    threads = [threading.Thread(target=lambda: got.append(plan.truth)) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert got == ["truth"] * 8 and len(calls) == 1
+    assert FramePlan(3, 0.12, np.eye(4), {}, "given").truth == "given"
+    with pytest.raises(ValueError, match="truth or make_truth"):
+        FramePlan(3, 0.12, np.eye(4), {})

@@ -149,11 +149,18 @@ class DatasetWriter:
         self._put(rel, encode_png(image, self.compression, self.strategy))
 
     def write_frame(self, index, images, truth, mask=None):
-        """Write frame ``index``: its images (one, or left and right), truth and mask."""
+        """Write frame ``index``: its images (one, or left and right), truth and mask
+        (``truth`` None: given later, by :meth:`write_truth`, before :meth:`finish`)."""
         for sub, img in zip(self._frame_dirs(), images, strict=True):
             self.write_image(f"{sub}/{frame_name(index)}", img)
         if self.masks and mask is not None:
             self.write_image(f"masks/{frame_name(index)}", mask)
+        if truth is not None:
+            self.write_truth(index, truth)
+
+    def write_truth(self, index, truth):
+        """Keep the truth of frame ``index`` (a :class:`~vsreplay.synth.truth.FrameTruth`:
+        its contour (N, 2) px, flags (N,) and row) for the truth table and contour arrays."""
         self._uv[index] = truth.contour_uv
         self._flags[index] = truth.contour_flags
         self._rows[index] = truth.row

@@ -15,11 +15,10 @@ rad/s) of the current camera in its own frame, unless a ``frame`` argument says 
 """
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from vsreplay.features.rotation import thetau_interaction_matrix
 from vsreplay.geometry import _check
-from vsreplay.geometry.se3 import invert, skew
+from vsreplay.geometry.se3 import invert, skew, thetau
 
 PBVS_ROTATIONS = ("object2camera", "current2desired")
 FP_FRAMES = ("camera", "Fp")
@@ -43,7 +42,7 @@ def _poses(obj2cam, obj2cam_desired, model_points):
 
 
 def _thetau(R):
-    return Rotation.from_matrix(R).as_rotvec()
+    return thetau(R)
 
 
 def pose_fp_features(obj2cam, obj2cam_desired, model_points=None):

@@ -12,9 +12,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from vsreplay.geometry import _check
+from vsreplay.geometry import _check, se3
 
 
 def plane_homography_euclidean(desired2current, normal_desired, distance_desired):
@@ -282,7 +281,7 @@ class HomographyDecomposition:
     @property
     def desired2current_thetau(self):
         """θu of ``desired2current_R`` (``cRc*``), shape (3,), rad: ``-current2desired_thetau``."""
-        return Rotation.from_matrix(self.desired2current_R).as_rotvec()
+        return se3.thetau(self.desired2current_R)
 
 
 def decompose_homography(G_px, camera, desired_points_px=None, normal_hint=(0.0, 0.0, 1.0)):
@@ -341,7 +340,7 @@ def decompose_homography(G_px, camera, desired_points_px=None, normal_hint=(0.0,
         desired2current_R=R,
         t_over_d=t,
         normal_desired=n,
-        current2desired_thetau=Rotation.from_matrix(R.T).as_rotvec(),
+        current2desired_thetau=se3.thetau(R.T),
         distance_ratio=float(np.linalg.det(H)),
         depth_ratio=ratios,
         points_in_front=in_front,

@@ -35,6 +35,100 @@ def pose_from_thetau(translation, thetau):
     return make_pose(Rotation.from_rotvec(thetau).as_matrix(), translation)
 
 
+def thetau(rotation):
+    """θu (rotation vector) of a rotation matrix, the angle in [0, π]: the same float64 bits
+    as SciPy's ``Rotation.from_matrix(rotation).as_rotvec()``, without its per-call cost
+    (about 1.3 µs against 54 µs; more in the servo loop, where the render has just emptied
+    the caches).
+
+    Parameters
+    ----------
+    rotation : array_like, shape (3, 3), float
+        A rotation matrix (``A2B``).
+
+    Returns
+    -------
+    ndarray, shape (3,), float64, rad
+
+    Notes
+    -----
+    SciPy's arithmetic, compiled in :func:`_thetau_into` (Markley's quaternion, normalised,
+    made canonical, then ``2 atan2(|q_v|, q_w)`` with its Taylor series below 1e-3 rad), for
+    a matrix that SciPy takes as orthogonal as it is (``R Rᵀ`` within ``1e-12 + 1e-5 I``
+    of the identity, checked here with half that margin) and of positive determinant;
+    anything else (a matrix SciPy orthogonalises first, or rejects) goes to SciPy itself.
+    """
+    R = _check.matrix(rotation, (3, 3), "rotation")
+    out = np.empty(3)
+    if not _thetau_into(R, out):
+        return Rotation.from_matrix(R).as_rotvec()
+    return out
+
+
+@numba.njit(cache=True)
+def _thetau_into(m, out):
+    """Write θu (rad) of the float64 rotation ``m`` (3, 3) into ``out`` (3,) by SciPy's
+    ``from_matrix`` + ``as_rotvec`` arithmetic (its Cython backend, operation for operation);
+    False, ``out`` untouched, when ``m`` is not clearly a proper rotation to SciPy's
+    tolerance (non-finite, ``det`` off 1, ``m mᵀ`` within a factor 2 of SciPy's tolerance
+    or beyond it): SciPy's orthogonalisation (SVD) or its error applies then."""
+    for i in range(3):
+        for j in range(3):
+            if not math.isfinite(m[i, j]):
+                return False
+    det = (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1])
+           - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
+           + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
+    if not 0.5 < det < 1.5:
+        return False
+    for i in range(3):
+        for j in range(3):
+            g = m[i, 0] * m[j, 0] + m[i, 1] * m[j, 1] + m[i, 2] * m[j, 2]
+            # SciPy: isclose(m mᵀ, I, atol=1e-12), i.e. |g - I| <= 1e-12 + 1e-5 |I|
+            tol = 1e-12 + (1e-5 if i == j else 0.0)
+            if not abs(g - (1.0 if i == j else 0.0)) <= 0.5 * tol:
+                return False
+    q = np.empty(4)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    choice, best = 0, m[0, 0]  # SciPy's _argmax4: the first of equal maxima
+    if m[1, 1] > best:
+        choice, best = 1, m[1, 1]
+    if m[2, 2] > best:
+        choice, best = 2, m[2, 2]
+    if tr > best:
+        choice = 3
+    if choice != 3:
+        i = choice
+        j = (i + 1) % 3
+        k = (j + 1) % 3
+        q[i] = 1 - tr + 2 * m[i, i]
+        q[j] = m[j, i] + m[i, j]
+        q[k] = m[k, i] + m[i, k]
+        q[3] = m[k, j] - m[j, k]
+    else:
+        q[0] = m[2, 1] - m[1, 2]
+        q[1] = m[0, 2] - m[2, 0]
+        q[2] = m[1, 0] - m[0, 1]
+        q[3] = 1 + tr
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for i in range(4):
+        q[i] /= norm
+    if (q[3] < 0 or (q[3] == 0 and q[0] < 0) or (q[3] == 0 and q[0] == 0 and q[1] < 0)
+            or (q[3] == 0 and q[0] == 0 and q[1] == 0 and q[2] < 0)):
+        for i in range(4):
+            q[i] *= -1.0
+    angle = 2 * math.atan2(math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]), q[3])
+    if angle <= 1e-3:
+        angle2 = angle * angle
+        scale = 2 + angle2 / 12 + 7 * angle2 * angle2 / 2880
+    else:
+        scale = angle / math.sin(angle / 2)
+    out[0] = scale * q[0]
+    out[1] = scale * q[1]
+    out[2] = scale * q[2]
+    return True
+
+
 def pose_to_thetau(pose):
     """Split a pose into its translation (3,) m and rotation vector θu (3,) rad."""
     T = _check.pose(pose, "pose")

@@ -20,7 +20,10 @@ A tracker that reports "lost" (or raises, or finds fewer dots than PnP needs) gi
 Measurement without features: the twin stops with "lost", or holds still when asked to.
 Every step's true frame truth is kept beside the measurement: the tracking error in px (the
 scorer's alignment error: mean distance of the visible tracked samples to their true
-positions; computed after the loop), the occluded and in-view fractions. The rendered
+positions), the occluded and in-view fractions. A step needs only the occluders' poses to
+render and nothing of the truth to track (but the first, where the tracker starts from the
+true contour): the truth, and the records made from it, are computed after the loop (the
+plan's truth deferred, :meth:`~vsreplay.synth.session.RenderSession.plan`). The rendered
 frames and their truth go to a dataset (format v1) written by the caller.
 """
 
@@ -67,12 +70,20 @@ def check_tracker(name, scene):
                          f"{', '.join(tracker_names())} (and dots for point targets)")
 
 
-def _tracking_error(contour, truth):
+def _truth_value(plan, name):
+    """Column ``name`` of a plan's truth row (a record evaluated after the loop: the truth
+    of a step is computed off its critical path)."""
+    return plan.truth.row[name]
+
+
+def _tracking_error(contour, plan):
     """The scorer's alignment error of a tracked contour (px, see
-    :func:`vsreplay.replay.runner.visible_error`); NaN, not a failure, when fewer than 2
-    samples are visible: with nothing to see there is no error to state."""
+    :func:`vsreplay.replay.runner.visible_error`) against the truth of ``plan``; NaN, not a
+    failure, when fewer than 2 samples are visible: with nothing to see there is no error
+    to state."""
     from vsreplay.replay.runner import visible_error
 
+    truth = plan.truth
     if np.count_nonzero(truth.contour_flags == 0) < 2:
         return float("nan")
     return visible_error(contour, truth.contour_uv, truth.contour_flags)
@@ -174,7 +185,10 @@ class RenderedSource:
         self._t_prev = now
         fps = 1.0 / self.dt_s
         try:
-            plan = session.plan(step.k, step.cam2world, time_s=step.k / fps)
+            # the truth is not needed to render or to track (but at the tracker's start):
+            # computed after the loop, for the records and the frames' truth table
+            plan = session.plan(step.k, step.cam2world, time_s=step.k / fps,
+                                defer_truth=step.k > 0)
         except SpecError:  # the target is behind the camera: nothing to see
             self.last_info = {"tracking_error_px": np.inf, "tracker_lost": True,
                               "occluded_fraction": np.nan, "inview_fraction": 0.0,
@@ -194,8 +208,9 @@ class RenderedSource:
         meas = self._track(step.k, plan, images)
         t2 = time.perf_counter()
         self._contours.append(self._last_contour)
-        self.last_info.update({"occluded_fraction": plan.truth.row["occluded_fraction"],
-                               "inview_fraction": plan.truth.row["inview_fraction"],
+        self.last_info.update({"occluded_fraction": partial(_truth_value, plan,
+                                                            "occluded_fraction"),
+                               "inview_fraction": partial(_truth_value, plan, "inview_fraction"),
                                "render_ms": (t1 - t0) * 1e3, "track_ms": (t2 - t1) * 1e3,
                                "step_ms": step_ms})
         return meas
@@ -221,8 +236,8 @@ class RenderedSource:
         from vsreplay.replay.api import LOST
         from vsreplay.replay.scoring import make_tracker_factory
 
-        truth = plan.truth
         if k == 0 or self._tracker is None:
+            truth = plan.truth
             self._tracker = make_tracker_factory(self.tracker_name, fps=1.0 / self.dt_s)()
             self._G0 = np.array([[truth.row[f"H_{i}{j}"] for j in range(3)] for i in range(3)])
             try:
@@ -236,13 +251,14 @@ class RenderedSource:
             except Exception:  # a tracker that raises is lost, never a crash of the run
                 return self._lost(np.inf)
             if out.status == LOST or out.contour_px is None:
-                return self._lost(_tracking_error(out.contour_px, truth))
+                seen = None if out.contour_px is None else np.array(out.contour_px)
+                return self._lost(partial(_tracking_error, seen, plan))
             contour, H = out.contour_px, out.homography
         self._last_contour = np.array(contour, dtype=np.float64)
         # the error against the truth is a record, not a measurement: evaluated after the
         # loop (see run_servo), off the step's critical path
         self.last_info = {"tracking_error_px": partial(_tracking_error, self._last_contour,
-                                                       truth), "tracker_lost": False}
+                                                       plan), "tracker_lost": False}
         step = contour_step(len(contour))
         G = None
         if H is not None and np.all(np.isfinite(H)):
@@ -254,10 +270,10 @@ class RenderedSource:
         return measure.Measurement()
 
     def _track_dots(self, k, plan, images):
-        row = plan.truth.row
         n = len(self.scene.points_obj)
-        truth_px = np.array([[row[f"point{i}_u"], row[f"point{i}_v"]] for i in range(n)])
         if k == 0 or self._tracker is None:
+            row = plan.truth.row
+            truth_px = np.array([[row[f"point{i}_u"], row[f"point{i}_v"]] for i in range(n)])
             right = None
             if self.scene.stereo is not None:
                 right = np.array([[row[f"point{i}_u_r"], row[f"point{i}_v_r"]]
@@ -266,16 +282,25 @@ class RenderedSource:
             self._pose = None
         left, right = self._tracker.track(images)
         self._last_contour = np.array(left, dtype=np.float64)
-        err = float(np.nanmean(np.linalg.norm(left - truth_px, axis=1))) \
-            if np.isfinite(left).any() else np.inf
         lost = int(np.all(np.isfinite(left), axis=1).sum()) < 4
-        self.last_info = {"tracking_error_px": err, "tracker_lost": lost}
+        # a record, evaluated after the loop (the truth is computed off the critical path)
+        self.last_info = {"tracking_error_px": partial(_dot_error, self._last_contour, plan),
+                          "tracker_lost": lost}
         if lost:
             return measure.Measurement()
         image = measure.Measurement(points_px=left, points_right_px=right)
         meas = measure.estimate(self.scene, image, None, self._pose)
         self._pose = meas.obj2cam if meas.obj2cam is not None else self._pose
         return meas
+
+
+def _dot_error(left, plan):
+    """Mean distance (px) of the found dots ``left`` (N, 2) px (NaN rows: not found) to
+    their true positions in the plan's truth; inf when none was found."""
+    row = plan.truth.row
+    truth_px = np.array([[row[f"point{i}_u"], row[f"point{i}_v"]] for i in range(len(left))])
+    return float(np.nanmean(np.linalg.norm(left - truth_px, axis=1))) \
+        if np.isfinite(left).any() else np.inf
 
 
 class FramesDataset:
@@ -294,7 +319,8 @@ class FramesDataset:
 
     Notes
     -----
-    A context manager: PNG encoding runs in a thread beside the loop; leaving without
+    A context manager: PNG encoding runs in a thread beside the loop; the steps' truth
+    (deferred by the source) is computed and kept by :meth:`finish`; leaving without
     :meth:`finish` deletes the partial dataset.
     """
 
@@ -303,7 +329,8 @@ class FramesDataset:
     def __init__(self, out_dir, source, max_frames, run_name):
         self.out_dir, self.source, self.max_frames = out_dir, source, max_frames
         self.run_name = run_name
-        self._pending, self._first_row, self._written = [], None, set()
+        self._pending, self._first_row = [], None
+        self._plans = {}  # step -> its FramePlan (written; its truth is kept at the end)
 
     def __enter__(self):
         from concurrent.futures import ThreadPoolExecutor
@@ -331,9 +358,11 @@ class FramesDataset:
         """Queue one rendered step for writing (blocks while too many are pending)."""
         if self._first_row is None:
             self._first_row = plan.truth.row
-        self._written.add(plan.index)
+        # the images now, the truth (deferred by the source) at the end, off the loop: a
+        # thread computing it would hold the GIL while the loop's thread tracks
+        self._plans[plan.index] = plan
         self._pending.append(self._pool.submit(self.writer.write_frame, plan.index, images,
-                                               plan.truth))
+                                               None))
         while len(self._pending) > self.PENDING:
             self._pending.pop(0).result()
 
@@ -355,13 +384,15 @@ class FramesDataset:
         """
         from vsreplay.synth.generate import dataset_manifest
 
-        n_frames = next(i for i in range(len(self._written) + 1) if i not in self._written)
+        n_frames = next(i for i in range(len(self._plans) + 1) if i not in self._plans)
         if n_frames == 0:
             raise InputError("servo run: not one step could be rendered (the target is "
                              "behind the camera at the initial pose)")
         for f in self._pending:
             f.result()
         self._pending = []
+        for index, plan in sorted(self._plans.items()):
+            self.writer.write_truth(index, plan.truth)
         manifest = dataset_manifest(self.source.session, self.reference.truth, self._first_row,
                                     n_frames, fps)
         manifest["servo"] = {"run": self.run_name, "note": "frames rendered at the camera "

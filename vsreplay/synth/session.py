@@ -6,23 +6,27 @@ three calls, so a dataset and a servo run of the same scenario render the same p
 the same pose:
 
 1. :meth:`RenderSession.plan` -- the occluders' poses and the frame's ground truth
-   (contours, homography, poses, visibility) at a ``cam2world``;
+   (contours, homography, poses, visibility) at a ``cam2world``; the truth may be deferred
+   to its first use (the servo computes it after its loop: a render needs the poses only);
 2. :meth:`RenderSession.render` -- the colour image(s) of a plan (left and right of a
    stereo rig), averaged over the exposure when the camera has motion blur;
 3. :meth:`RenderSession.finish` -- gray conversion and sensor noise, with the noise seed of
    the frame index (``child_rng(seed, "noise", 0, k)``), so a frame's bytes depend on the
-   spec, the seed, the index and the pose only.
+   spec, the seed, the index and the pose only (the noise may be drawn beforehand in
+   another thread, :meth:`RenderSession.noise_fields`: compiled kernels without the GIL).
 
 The occluders follow their schedule over the scenario's frame count: at frame ``k`` the
 schedule's position is ``k / (T - 1)``, held at 1 past the last frame (a servo run longer
 than the scenario keeps the occluders where the scenario ends them).
 """
 
-from dataclasses import dataclass
-from functools import lru_cache
+import sys
+import threading
+from functools import lru_cache, partial
 from pathlib import Path
 
 import cv2
+import numba
 import numpy as np
 from scipy.special import ndtri
 
@@ -32,7 +36,7 @@ from vsreplay.geometry import se3
 from vsreplay.geometry.camera import PinholeCamera, StereoRig
 from vsreplay.synth import trajectory
 from vsreplay.synth.occlusion import make_controllers
-from vsreplay.synth.truth import dot_meshes, frame_truth, scene_occluders
+from vsreplay.synth.truth import check_in_front, dot_meshes, frame_truth, scene_occluders
 from vsreplay.synth.world import build_world, child_rng
 
 
@@ -113,7 +117,6 @@ def trajectory_from_spec(spec, base_dir=None, allow_outside=False):
     return traj, desired, inputs, input_paths
 
 
-@dataclass
 class FramePlan:
     """What is known of a frame before it is rendered.
 
@@ -126,13 +129,32 @@ class FramePlan:
     occluder_poses : dict of str to ndarray (4, 4)
         ``obj2world`` of each moving occluder.
     truth : FrameTruth
+        Given, or computed by ``make_truth`` on first access (once, in whichever thread
+        asks first; the others wait for it).
     """
 
-    index: int
-    time_s: float
-    cam2world: np.ndarray
-    occluder_poses: dict
-    truth: object
+    def __init__(self, index, time_s, cam2world, occluder_poses, truth=None, make_truth=None):
+        if (truth is None) == (make_truth is None):
+            raise ValueError("FramePlan: expected truth or make_truth, not both or neither")
+        self.index, self.time_s, self.cam2world = index, time_s, cam2world
+        self.occluder_poses = occluder_poses
+        self._truth, self._make_truth = truth, make_truth
+        self._lock = None if make_truth is None else threading.Lock()
+
+    @property
+    def truth(self):
+        """The frame's :class:`~vsreplay.synth.truth.FrameTruth`."""
+        if self._truth is None:
+            with self._lock:
+                if self._truth is None:
+                    self._truth = self._make_truth()
+                    self._make_truth = None
+        return self._truth
+
+    def __repr__(self):
+        return (f"FramePlan(index={self.index}, time_s={self.time_s}, "
+                f"occluders={sorted(self.occluder_poses)}, truth "
+                f"{'computed' if self._truth is not None else 'deferred'})")
 
 
 @lru_cache(maxsize=8)
@@ -148,18 +170,115 @@ def noise_field(shape, std, rng):
 
     Because the image is integer, ``rint(image + n) = image + rint(n)``: the noise
     is drawn as 16-bit uniform integers mapped through :func:`_noise_levels`,
-    three times faster than drawing normal floats.
+    three times faster than drawing normal floats (:func:`uniform16`, then the compiled
+    :func:`_lookup`: about 1.1 ms for a 640x480 RGB frame against 3 ms with ``rng.integers``
+    and NumPy's fancy index; the servo draws the next step's noise in a thread on the core
+    that its tracker leaves, so this is the CPU time taken from the tracker).
     """
-    u = rng.integers(0, 65536, size=shape, dtype=np.uint16)
-    return _noise_levels(float(std))[u]
+    u = uniform16(rng, shape)
+    return _lookup(_noise_levels(float(std)), u.reshape(-1)).reshape(u.shape)
+
+
+def uniform16(rng, shape):
+    """``rng.integers(0, 65536, size=shape, dtype=np.uint16)``, the same values and the same
+    generator state after, at twice the speed where that holds.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    shape : tuple of int
+
+    Returns
+    -------
+    ndarray, ``shape``, uint16
+
+    Notes
+    -----
+    NumPy draws full-range 16-bit integers two from each 32-bit draw and PCG64 its 32-bit
+    draws two from each 64-bit one, low halves first: the 16-bit values are the raw 64-bit
+    stream in little-endian order. So for a PCG64 without a buffered 32-bit half and a
+    multiple of 4 values, they are ``random_raw`` viewed as uint16 (0.4 ms for 640x480x3
+    against 0.8 ms), on a little-endian machine, and if a first call finds NumPy doing it so
+    (:func:`_raw16_is_integers`); anything else goes to ``rng.integers``.
+    """
+    n = int(np.prod(shape))
+    bg = rng.bit_generator
+    if (n % 4 == 0 and type(bg) is np.random.PCG64 and sys.byteorder == "little"
+            and not bg.state["has_uint32"] and _raw16_is_integers()):
+        return bg.random_raw(n // 4).view(np.uint16).reshape(shape)
+    return rng.integers(0, 65536, size=shape, dtype=np.uint16)
+
+
+@lru_cache(maxsize=1)
+def _raw16_is_integers():
+    """Whether this NumPy's ``integers(0, 65536, dtype=uint16)`` is PCG64's raw stream viewed
+    as uint16 (see :func:`uniform16`), checked once on a few draws and the state after."""
+    for n in (4, 64, 4096):
+        a, b = np.random.default_rng(n), np.random.default_rng(n)
+        x = a.integers(0, 65536, size=n, dtype=np.uint16)
+        y = b.bit_generator.random_raw(n // 4).view(np.uint16)
+        sa, sb = a.bit_generator.state, b.bit_generator.state
+        # (``uinteger``, a spent 32-bit half, is never read while ``has_uint32`` is 0)
+        if not (np.array_equal(x, y) and sa["state"] == sb["state"]
+                and sa["has_uint32"] == sb["has_uint32"] == 0):
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _lookup(table, u):
+    """``table[u]`` of an int16 table (65536,) at uint16 indices ``u`` (N,), compiled,
+    without the GIL: int16 (N,), gray levels (0.3 ms for a 640x480 RGB frame against
+    1.9 ms for NumPy's fancy index, the same values)."""
+    out = np.empty(u.size, dtype=np.int16)
+    for i in range(u.size):
+        out[i] = table[u[i]]
+    return out
 
 
 def add_noise(image, std, rng, field=None):
     """Add Gaussian sensor noise of ``std`` gray levels to a uint8 image, rounding and
-    clipping (``field``: the :func:`noise_field` drawn beforehand from ``rng``)."""
-    noisy = noise_field(image.shape, std, rng) if field is None else field.copy()
-    noisy += image
-    return np.clip(noisy, 0, 255).astype(np.uint8)
+    clipping (``field``: the :func:`noise_field` drawn beforehand from ``rng``).
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W) or (H, W, 3), uint8
+    std : float
+        Noise standard deviation, gray levels (unused when ``field`` is given).
+    rng : numpy.random.Generator
+        Draws the noise when ``field`` is None.
+    field : ndarray, shape of ``image``, int16, optional
+        The noise in gray levels.
+
+    Returns
+    -------
+    ndarray, shape of ``image``, uint8
+        ``clip(image + field, 0, 255)``, the sum in int16 (:func:`_add_clip`).
+    """
+    field = noise_field(image.shape, std, rng) if field is None else field
+    if field.shape != image.shape or field.dtype != np.int16 or image.dtype != np.uint8:
+        raise ValueError(f"add_noise: expected a uint8 image and an int16 field of its shape, "
+                         f"got {image.dtype} {image.shape} and {field.dtype} {field.shape}")
+    flat = _add_clip(np.ascontiguousarray(image).reshape(-1),
+                     np.ascontiguousarray(field).reshape(-1))
+    return flat.reshape(image.shape)
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_clip(image, field):
+    """``clip(field + image, 0, 255)`` as uint8 of a uint8 image (N,) and an int16 noise
+    field (N,) (gray levels), in one pass without the GIL.
+
+    The sum wraps in int16 as NumPy's ``field.copy() += image`` did (the form this
+    replaces: it never wraps for a spec's noise, ``|field| <= 4.3 * 50`` levels), then is
+    clipped to [0, 255]: the same bytes; for a 640x480 RGB frame 0.2 ms against 0.5 ms
+    (NumPy's copy, add, clip and cast), in the servo loop 0.5 ms against 1.2 ms.
+    """
+    out = np.empty(image.size, dtype=np.uint8)
+    for i in range(image.size):
+        v = np.int16(np.int32(field[i]) + np.int32(image[i]))
+        out[i] = 0 if v < 0 else (255 if v > 255 else v)
+    return out
 
 
 def finish_image(spec, image, rng, field=None):
@@ -243,7 +362,7 @@ class RenderSession:
         """The scenario trajectory's ``cam2world`` at frame ``k``, shape (4, 4)."""
         return self.traj.pose(np.array([self.frame_time(k)]))[0]
 
-    def plan(self, k, cam2world, time_s=None, occluders=True):
+    def plan(self, k, cam2world, time_s=None, occluders=True, defer_truth=False):
         """The occluders' poses and the ground truth of frame ``k`` seen from ``cam2world``.
 
         Parameters
@@ -255,6 +374,11 @@ class RenderSession:
             The frame's time, s (default ``k / fps``).
         occluders : bool
             Place the moving occluders (False: the reference view, none).
+        defer_truth : bool
+            Compute the truth when first asked for (``plan.truth``; the rendered servo
+            asks after its loop) rather than now: a render needs the occluders' poses only.
+            Whether the target is behind the camera is still checked now
+            (:func:`~vsreplay.synth.truth.check_in_front`).
 
         Returns
         -------
@@ -271,10 +395,17 @@ class RenderSession:
         if occluders:
             for i, ctl in enumerate(self.controllers):
                 poses[f"occluder{i}"] = ctl.pose(s, cam2world, self.geom.contour_obj)
+        truth = partial(self._truth, k, time_s, cam2world, self.desired, poses)
+        if not defer_truth:
+            return FramePlan(k, time_s, cam2world, poses, truth())
+        check_in_front(k, cam2world, self.geom, self.stereo)
+        return FramePlan(k, time_s, cam2world, poses, make_truth=truth)
+
+    def _truth(self, k, time_s, cam2world, desired, poses):
+        """:func:`frame_truth` of frame ``k`` with the occluders at ``poses``."""
         occ = scene_occluders(self.scene, poses)
-        truth = frame_truth(k, time_s, self.camera, cam2world, self.desired, self.geom, occ,
-                            self.stereo, self.dots)
-        return FramePlan(k, time_s, cam2world, poses, truth)
+        return frame_truth(k, time_s, self.camera, cam2world, desired, self.geom, occ,
+                           self.stereo, self.dots)
 
     def exposure_offsets(self):
         """Sub-frame times of the exposure relative to the frame's time, s, shape (S,)

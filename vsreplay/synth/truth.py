@@ -34,12 +34,50 @@ class FrameTruth:
     contour_flags: np.ndarray
 
 
-def _project_checked(camera, world2cam, points_world, what, frame):
+def _in_camera_checked(world2cam, points_world, what, frame):
+    """Points (N, 3) world -> camera frame, m; SpecError when one is less than 1 mm in front
+    of the camera."""
     p = points_world @ world2cam[:3, :3].T + world2cam[:3, 3]
     if np.any(p[:, 2] <= 1e-3):
         raise SpecError(f"frame {frame}: the {what} is behind the camera (z = "
                         f"{p[:, 2].min():.4f} m); check the trajectory")
+    return p
+
+
+def _project_checked(camera, world2cam, points_world, what, frame):
+    p = _in_camera_checked(world2cam, points_world, what, frame)
     return camera.project(p), p[:, 2]
+
+
+def check_in_front(frame, cam2world, geom, stereo=None):
+    """Raise the SpecError that :func:`frame_truth` raises for this pose, if any: the
+    target (contour, corners or points; the right camera's too for a stereo rig) less than
+    1 mm in front of the camera. The cheap part of the truth, for a caller that computes
+    the rest later (:meth:`~vsreplay.synth.session.RenderSession.plan`, ``defer_truth``).
+
+    Parameters
+    ----------
+    frame : int
+        Frame index (for the message).
+    cam2world : ndarray, shape (4, 4), float64
+    geom : TargetGeometry
+    stereo : StereoRig or None
+
+    Raises
+    ------
+    SpecError
+        With :func:`frame_truth`'s message, from the same arithmetic.
+    """
+    world2cam = se3.invert(cam2world)
+    if geom.planar:
+        _in_camera_checked(world2cam, geom.contour_obj, "target contour", frame)
+    if geom.corners_obj is not None:
+        _in_camera_checked(world2cam, geom.corners_obj, "target", frame)
+    if geom.points_obj is not None:
+        _in_camera_checked(world2cam, geom.points_obj, "point target", frame)
+        if stereo is not None:
+            _in_camera_checked(se3.invert(cam2world @ stereo.right2left), geom.points_obj,
+                               "point target", frame)
 
 
 def _pose_cols(prefix, T):
