@@ -41,8 +41,7 @@ def _poses(obj2cam, obj2cam_desired, model_points):
             _recentred(obj2cam_desired, "obj2cam_desired", model_points))
 
 
-def _thetau(R):
-    return thetau(R)
+_thetau = thetau
 
 
 def pose_fp_features(obj2cam, obj2cam_desired, model_points=None):

@@ -132,7 +132,7 @@ def _thetau_into(m, out):
 def pose_to_thetau(pose):
     """Split a pose into its translation (3,) m and rotation vector θu (3,) rad."""
     T = _check.pose(pose, "pose")
-    return T[:3, 3].copy(), Rotation.from_matrix(T[:3, :3]).as_rotvec()
+    return T[:3, 3].copy(), thetau(T[:3, :3])
 
 
 def look_at(eye, target, roll=0.0, up=(0.0, 1.0, 0.0)):
@@ -280,7 +280,7 @@ def log(pose):
     The rotation angle is in ``[0, pi]``.
     """
     T = _check.pose(pose, "pose")
-    w = Rotation.from_matrix(T[:3, :3]).as_rotvec()
+    w = thetau(T[:3, :3])
     v = np.linalg.solve(_v_matrix(w), T[:3, 3])
     return np.concatenate([v, w])
 
@@ -311,7 +311,7 @@ def interpolate(start, end, s, mode="se3"):
         xi = log(invert(A) @ B)
         out = np.stack([A @ exp(si * xi) for si in s_arr])
     elif mode == "decoupled":
-        w = Rotation.from_matrix(A[:3, :3].T @ B[:3, :3]).as_rotvec()
+        w = thetau(A[:3, :3].T @ B[:3, :3])
         out = np.stack([
             make_pose(A[:3, :3] @ Rotation.from_rotvec(si * w).as_matrix(),
                       (1.0 - si) * A[:3, 3] + si * B[:3, 3])
