@@ -11,6 +11,7 @@ import pytest
 from vsreplay.errors import SpecError
 from vsreplay.geometry.homography import apply_homography
 from vsreplay.replay import metrics, robust
+from vsreplay.replay.colour import chroma_spread, colour_match, edges_match, inside_colour
 from vsreplay.replay.shape_tracker import (
     NOISE_MIN_EIG_P999,
     ShapeTracker,
@@ -396,6 +397,137 @@ def test_points_on_a_shadow_do_not_carry_a_plain_card_off_in_a_jerk(tmp_path):
     df = frame_table(ds, rows, contours)
     assert not df["failure"].any()
     assert df["alignment_error_px"].max() < 3.0  # px
+
+
+# ------------------------------------------------------------- the colour of a plain target
+
+
+def test_a_colour_matches_under_another_light_and_not_another_surface():
+    ref = np.array([100.0, 150.0, 50.0])
+    colours = np.array([
+        [50.0, 75.0, 25.0],      # half the light: brightness ratio (153 / 303) 0.505
+        [40.0, 60.0, 20.0],      # the same chromaticity, ratio 123 / 303 = 0.406 < 0.45
+        [150.0, 100.0, 50.0],    # another hue: chromaticity L1 distance 100 / 303 = 0.33
+        [220.0, 330.0, 110.0],   # 2.2 times the light: ratio 663 / 303 = 2.188
+        [230.0, 345.0, 115.0],   # ratio 693 / 303 = 2.287 > 2.2
+        [108.0, 150.0, 45.0],    # chromaticity off by (8 + 0 + 5) / 306 ~ 0.05 < 0.08
+        [116.0, 150.0, 40.0],    # off by (16 + 10) / 309 ~ 0.093 > 0.08 (mostly)
+    ])
+    ok = colour_match(colours, ref, 0.08, 0.45, 2.2)
+    assert ok.tolist() == [True, False, False, True, False, True, False]
+
+
+def test_the_colour_inside_a_curve_is_read_bilinearly_at_its_depths():
+    # on a ramp linear in x and y, bilinear reading is exact: 10 + x + y in the first
+    # channel, 20 and 40 more in the others
+    y, x = np.mgrid[0:100, 0:100]
+    img = ((10 + x + y)[..., None] + np.array([0, 20, 40])).astype(np.uint8)
+    points = np.array([[60.3, 40.6], [70.5, 30.25]])
+    normals = np.array([[1.0, 0.0], [0.0, -1.0]])  # outward: inside is -x, then +y
+    got = inside_colour(img, points, normals, (2.0, 4.0))
+    # x 58.3 and 56.3 at y 40.6: 108.9 and 106.9; y 32.25 and 34.25 at x 70.5: 112.75
+    # and 114.75
+    np.testing.assert_allclose(got, [[107.9, 127.9, 147.9], [113.75, 133.75, 153.75]],
+                               atol=1e-9)
+
+
+def test_the_compiled_edge_colour_check_is_the_two_step_one():
+    rng = np.random.default_rng(8)
+    img = rng.integers(0, 256, (90, 120, 3), dtype=np.uint8)
+    pts = rng.uniform(5, 85, (64, 2))
+    normals = rng.normal(size=(64, 2))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offset = rng.normal(0, 2, 64)
+    offset[::7] = np.nan  # read at the point itself
+    at = pts + np.nan_to_num(offset)[:, None] * normals
+    base = inside_colour(img, at, normals, (2.0, 3.0, 4.0))
+    ref = base * rng.uniform(0.3, 2.5, (64, 1)) + rng.normal(0, 8, (64, 3))
+    got = edges_match(img, pts, normals, offset, (2.0, 3.0, 4.0), ref, 0.08, 0.45, 2.2)
+    want = colour_match(base, ref, 0.08, 0.45, 2.2)
+    assert 0.2 < want.mean() < 0.9  # both outcomes occur
+    np.testing.assert_array_equal(got, want)
+
+
+def test_the_chroma_spread_is_zero_for_one_shaded_colour_and_large_for_two():
+    contour = np.array([[20.0, 20.0], [180.0, 20.0], [180.0, 140.0], [20.0, 140.0]])
+    shade = np.linspace(0.4, 1.0, 200)[None, :, None]  # a light falling off left to right
+    one = np.broadcast_to(np.array([200.0, 120.0, 80.0]) * shade, (160, 200, 3))
+    assert chroma_spread(np.round(one).astype(np.uint8), contour, 6) < 0.01
+    two = np.array(one)
+    two[:, 100:] = [80.0, 120.0, 200.0]  # the right half another hue
+    # chromaticities (0.5, 0.3, 0.2) and (0.2, 0.3, 0.5): L1 distance 0.6 between them
+    assert chroma_spread(np.round(two).astype(np.uint8), contour, 6) > 0.5
+
+
+_CARD_RGB = (155.0, 172.0, 195.0)   # the plain card (card-plain-occlusion's colours)
+_BACK_RGB = (160.0, 190.0, 210.0)   # the background
+_DARK_RGB = (38.0, 56.0, 49.0)      # an occluder's ground
+_TEXT_RGB = (102.0, 102.0, 98.0)    # the occluder's print
+
+
+def _card_image(rng, occluder=False, shadow=False, corners_inside=False):
+    """A 240x320 RGB image: the plain card (x 100-200, y 60-160) on the background;
+    ``occluder``: a dark card over x < 130 with a light stripe of print at x 110-115;
+    ``shadow``: the card's right quarter at 0.6 of the light; ``corners_inside``: a
+    checkerboard printed on the card."""
+    img = np.empty((240, 320, 3))
+    img[:] = _BACK_RGB
+    img[60:160, 100:200] = _CARD_RGB
+    if corners_inside:
+        for i in range(4):
+            for j in range(4):
+                if (i + j) % 2:
+                    img[80 + 15 * i:95 + 15 * i, 120 + 15 * j:135 + 15 * j] = (40, 40, 160)
+    if shadow:
+        img[60:160, 175:200] *= 0.6
+    if occluder:
+        img[:, :130] = _DARK_RGB
+        img[:, 110:116] = _TEXT_RGB
+    img = cv2.GaussianBlur(img, (0, 0), 0.8) + rng.normal(0, 1.0, img.shape)
+    return np.clip(np.round(img), 0, 255).astype(np.uint8)
+
+
+def _card_contour():
+    return _quad_samples(np.array([[100.0, 60.0], [200.0, 60.0], [200.0, 160.0],
+                                   [100.0, 160.0]]) - 0.5)
+
+
+def test_a_target_of_one_colour_without_corners_is_plain_and_no_other_is():
+    rng = np.random.default_rng(3)
+    plain = ShapeTracker()
+    plain.init(_card_image(rng), _card_contour())
+    assert plain._plain
+    grey = ShapeTracker()  # no colour, no colour model
+    grey.init(cv2.cvtColor(_card_image(rng), cv2.COLOR_RGB2GRAY), _card_contour())
+    assert not grey._plain
+    textured = ShapeTracker()  # printed: corners inside, and two colours
+    textured.init(_card_image(rng, corners_inside=True), _card_contour())
+    assert len(textured.pt_cur) >= 8 and not textured._plain
+
+
+def test_an_edge_with_the_occluders_colour_inside_is_not_the_plain_cards():
+    """The issue's failure on card-plain-occlusion: the print on the occluder gave the
+    hidden side edges. Inside an edge at the stripe (x 110 or 116, 3 px in) lies print or
+    the occluder's ground: refused; the visible right side, lit or in shadow, is kept."""
+    rng = np.random.default_rng(5)
+    tracker = ShapeTracker()
+    tracker.init(_card_image(rng), _card_contour())
+    for image in (_card_image(rng, occluder=True), _card_image(rng, occluder=True,
+                                                              shadow=True)):
+        tracker._gray(image)
+        pts = tracker.template
+        normals = tracker._normals(pts)
+        left = (pts[:, 0] < 100) & (np.abs(pts[:, 1] - 110) < 40)
+        right = (pts[:, 0] > 199) & (np.abs(pts[:, 1] - 110) < 40)
+        assert left.sum() == right.sum() >= 20
+        for edge_x in (109.5, 115.5):  # the stripe's two edges
+            offset = np.where(left, 99.5 - edge_x, 0.0)  # normals (-1, 0) there
+            ok = tracker._colour_ok(pts, normals, offset)
+            assert not ok[left].any()
+            assert ok[right].all()
+        # corners: on the print refused; on the shadow's edge, inside the card, kept
+        assert tracker._colour_around(np.array([[112.0, 100.0], [174.5, 100.0]])).tolist() \
+            == [False, True]
 
 
 def test_the_compiled_generalised_eigh_is_scipys():

@@ -39,6 +39,16 @@ is only kept where the target's edges agree with it), and they join step 4 as
 low-weight point rows, which pin the parameters that the visible edges leave free
 when part of the outline is hidden.
 
+A plain target (in colour, of one colour, too few corners inside it in the first image
+for points) has a colour model (:mod:`vsreplay.replay.colour`): an edge is the target's
+only if the colour just inside it is the target's own there (in the first image) under
+at most a shadow's change of light, and a corner is taken as an interior point only amid
+the target's colour; so an occluder's print neither gives a hidden side edges nor drags
+the card by its corners. On a plain polygon the hidden part's motion is measured from the
+last frame seen whole rather than from the last one (its shape is kept instead of
+drifting a little each frame); on a conic, whose homography the whole rim never fixes,
+from the last one.
+
 The template is the initialisation contour; its smooth normals come from a closed
 cubic B-spline fitted to it. The tracker says it has lost the target when too few
 normals find an edge or too few samples agree with the fit; while lost it coasts
@@ -54,7 +64,7 @@ import numpy as np
 
 from vsreplay.geometry.homography import apply_homography
 from vsreplay.geometry.polygon import resample_closed
-from vsreplay.replay import bspline, kalman, robust
+from vsreplay.replay import bspline, colour, kalman, robust
 from vsreplay.replay.api import LOST, TRACKING, TrackStep, to_gray
 from vsreplay.replay.edges import EdgeSearch
 
@@ -81,6 +91,17 @@ class ShapeTrackerConfig:
     edge_step_px: float = 0.5
     edge_threshold: float = 6.0
     edge_ratio_sigma: float = 0.25
+    # a plain target's colour model (:mod:`vsreplay.replay.colour`): the same surface is
+    # within colour_chroma_tol of chromaticity (L1) and a brightness ratio in
+    # [colour_ratio_min, colour_ratio_max] (a shadow), read colour_depths_px inside
+    colour_check: bool = True
+    colour_chroma_tol: float = 0.08
+    colour_ratio_min: float = 0.45
+    colour_ratio_max: float = 2.2
+    colour_depths_px: tuple = (2.0, 3.0, 4.0)
+    colour_points: bool = True
+    # on a plain polygon, a hidden part moves like the rest since the last frame seen whole
+    match_anchor: bool = True
     match_iterations: int = 10
     match_half_length_px: float = 4.0
     match_tol_px: float = 0.1
@@ -249,7 +270,15 @@ class ShapeTracker:
         self.profiles = self.edges.profiles(gray, self.template, normals)
         self.log_ratios = self.edges.log_ratios(gray, self.template, normals)
         self.H = np.eye(3)
+        self._H_seen = np.eye(3)  # the last homography with nothing left to complete
+        self._seen_all = True  # ... and whether the edges fixed all of it then
+        self._completed = False
         self.residual = np.zeros_like(self.template)  # perspective remainder of the contour
+        self._rgb = image if np.ndim(image) == 3 else None
+        self._colour_ref = None
+        if self._rgb is not None:
+            self._colour_ref = colour.inside_colour(self._rgb, self.template, normals,
+                                                    self.cfg.colour_depths_px)
         c = self.cfg
         P0 = np.diag(([c.init_translation_std_px ** 2] * 2 + [c.init_deformation_std ** 2] * 4)
                      * 2)
@@ -260,13 +289,38 @@ class ShapeTracker:
         self.pt_template = np.zeros((0, 2))
         self.pt_cur = np.zeros((0, 2))
         self._noise_sigma = None
+        self._plain = False
         if self.cfg.points:
             self._detect_points(gray, np.eye(3))
+        self._plain = self._is_plain()
+
+    def _is_plain(self):
+        """Whether the target is plain: in colour, too few corners inside it in the first
+        image for the points to be used (8), and of one colour (chromaticity spread
+        within half ``colour_chroma_tol``). On a plain target, an edge with another
+        surface's colour just inside it is not the target's, nor is a corner amid
+        another surface's colour (an occluder's print)."""
+        c = self.cfg
+        return bool(c.colour_check and self._colour_ref is not None and len(self.pt_cur) < 8
+                    and colour.chroma_spread(self._rgb, self.template, c.point_erode_px)
+                    <= 0.5 * c.colour_chroma_tol)
+
+    def _colour_ok(self, points, normals, offset):
+        """Which edges ``points + offset * normals`` (M,) have the target's own colour
+        just inside them (:func:`colour.edges_match`, against the first image's colour at
+        that sample); all True but on a plain target."""
+        if not self._plain:
+            return np.ones(len(points), dtype=bool)
+        c = self.cfg
+        return colour.edges_match(self._rgb, points, normals, offset, c.colour_depths_px,
+                                  self._colour_ref, c.colour_chroma_tol, c.colour_ratio_min,
+                                  c.colour_ratio_max)
 
     def _gray(self, image):
         """The image as uint8 gray (the edge search reads it as is), also kept in
         ``self._g8`` for the point tracker."""
         self._g8 = to_gray(image)
+        self._rgb = image if np.ndim(image) == 3 else None
         return self._g8
 
     def _normals(self, points):
@@ -318,9 +372,12 @@ class ShapeTracker:
         if enough:
             H_img, iterations, inliers, matched, constrained = self._match(
                 gray, self._affine_increment(self.kf.x[:6], x_prev) @ self.H,
-                edges if self.cfg.match_reuse_edges else None, self.H)
+                edges if self.cfg.match_reuse_edges else None,
+                self._completion_reference())
             self._reset_state(matched)
             self.H = H_img
+            if not self._completed and inliers >= self.cfg.min_inlier_fraction:
+                self._H_seen, self._seen_all = H_img, constrained == 8
             if self.cfg.points:
                 self._prune_and_refill_points(gray, H_img)
         t4 = time.perf_counter()
@@ -335,6 +392,16 @@ class ShapeTracker:
             status=LOST if self.lost else TRACKING, iterations=iterations,
             constrained=constrained,
             covariance=self.kf.P[:6, :6].copy(), nis=nis, dof=dof, timings_ms=timings)
+
+    def _completion_reference(self):
+        """The homography (3, 3) whose contour the hidden part's motion is measured from
+        (:meth:`_complete_free`): the last frame's; on a plain target, the last frame
+        seen whole, if its edges fixed the whole homography then (a polygon; a conic's
+        three sliding directions were at the prediction, and measured from such a frame
+        their drift would count as the hidden part's motion)."""
+        if self.cfg.match_anchor and self._plain and self._seen_all:
+            return self._H_seen
+        return self.H
 
     def shape_error(self, true_contour_px, step):
         """NEES of the filter's shape vector against the truth: ``(nees, dof = 6)``.
@@ -387,9 +454,10 @@ class ShapeTracker:
                                       sigma_prior=sigma, templates=self.profiles,
                                       log_ratios=self.log_ratios)
         valid = np.isfinite(offset) & (np.abs(offset) <= 3.0 * sigma)
+        valid &= self._colour_ok(predicted, normals, offset)
         # a linear measurement of X: n^T (detected - remainder - r*) = n^T (dr/dX) X,
         # the remainder held at its predicted value
-        detected = predicted + np.nan_to_num(offset)[:, None] * normals
+        detected = predicted + np.where(np.isfinite(offset), offset, 0.0)[:, None] * normals
         z = np.sum(normals * (detected - carried - self.template), axis=1)  # r* = c + r*_c
         H = np.zeros((len(z), 12))
         H[:, :6] = Hn
@@ -436,9 +504,21 @@ class ShapeTracker:
             return
         found = found + np.array([x0, y0], np.float32)
         q = found.reshape(-1, 2).astype(np.float64)
+        if self._plain and c.colour_points:
+            q = q[self._colour_around(q)]
+            if len(q) == 0:
+                return
         p = apply_homography(np.linalg.inv(H), q)
         self.pt_cur = np.vstack([self.pt_cur, q])
         self.pt_template = np.vstack([self.pt_template, p])
+
+    def _colour_around(self, q):
+        """Which image points ``q`` (P, 2) px have the plain target's colour (the median of
+        the first image's just inside its outline) in the 5x5 px around them."""
+        c = self.cfg
+        return colour.colour_match(colour.box_colour(self._rgb, q, 2),
+                                   np.median(self._colour_ref, axis=0), c.colour_chroma_tol,
+                                   c.colour_ratio_min, c.colour_ratio_max)
 
     def _flow_points(self, x_prev):
         """Lucas-Kanade flow of the interior points (an optional forward-backward check);
@@ -607,6 +687,7 @@ class ShapeTracker:
         it = 0
         constrained = 0
         free = np.zeros((8, 0))
+        self._completed = False
         for it in range(1, c.match_iterations + 1):
             normals = self._normals(pts)
             if it == 1 and edges is not None:
@@ -616,6 +697,8 @@ class ShapeTracker:
                 offset, _ = self.match_edges.search(gray, pts, normals, c.match_half_length_px,
                                                     self.polarity, templates=self.profiles,
                                                     log_ratios=self.log_ratios)
+            if self._plain:
+                offset = np.where(self._colour_ok(pts, normals, offset), offset, np.nan)
             self._support = np.count_nonzero(np.isfinite(offset))
             if self._support < c.min_valid_fraction * len(offset):
                 return H0, it, 0.0, pts, constrained
@@ -667,6 +750,7 @@ class ShapeTracker:
         moving = free @ U[:, w > self.cfg.match_free_normal_share]
         if moving.shape[1] == 0:
             return Hn
+        self._completed = True
         c = self.cfg
         coef = robust.similarity_completion(
             apply_homography(Hn, self._ps), previous, rows @ moving, moving.T @ A @ moving,
