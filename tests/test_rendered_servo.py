@@ -180,3 +180,24 @@ def test_the_dot_trackers_first_call_reports_only_dots_it_found():
     nan = np.vstack([dots[:3], [[np.nan, np.nan]]])
     left, _ = DotTracker(None, nan).track([img])
     assert np.all(np.isnan(left[3])) and np.all(np.isfinite(left[:3]))
+
+
+def test_a_discs_tracking_error_is_its_distance_to_the_rim_not_to_its_samples():
+    """A disc's images do not say which point of its rim is which: a contour whose
+    samples slid along the true circle has no tracking error in the servo's records
+    (as in the scorer), and the sample-to-sample error is kept for other targets."""
+    from types import SimpleNamespace
+
+    from vsreplay.servo.rendered import _tracking_error
+
+    a = np.linspace(0.0, 2 * np.pi, 128, endpoint=False)
+    circle = np.column_stack([300 + 50 * np.cos(a), 200 + 50 * np.sin(a)])
+    plan = SimpleNamespace(truth=SimpleNamespace(contour_uv=circle,
+                                                 contour_flags=np.zeros(128, np.uint8)))
+    b = a + np.deg2rad(10.0)  # slid 10 degrees along the rim
+    slid = np.column_stack([300 + 50 * np.cos(b), 200 + 50 * np.sin(b)])
+    # sample to sample: the chord of 10 degrees on a 50 px circle, 2 * 50 * sin(5 deg)
+    assert _tracking_error(slid, plan) == pytest.approx(100 * np.sin(np.deg2rad(5)),
+                                                        rel=1e-9)
+    # to the curve: the polyline of 128 samples is within 50 (1 - cos(pi / 128)) px
+    assert _tracking_error(slid, plan, symmetric=True) < 50 * (1 - np.cos(np.pi / 128)) + 1e-9

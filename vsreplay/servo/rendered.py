@@ -76,17 +76,18 @@ def _truth_value(plan, name):
     return plan.truth.row[name]
 
 
-def _tracking_error(contour, plan):
+def _tracking_error(contour, plan, symmetric=False):
     """The scorer's alignment error of a tracked contour (px, see
     :func:`vsreplay.replay.runner.visible_error`) against the truth of ``plan``; NaN, not a
     failure, when fewer than 2 samples are visible: with nothing to see there is no error
-    to state."""
+    to state. ``symmetric``: a disc, whose images do not say which point of its rim is
+    which (the distance to the true curve, as the scorer measures it)."""
     from vsreplay.replay.runner import visible_error
 
     truth = plan.truth
     if np.count_nonzero(truth.contour_flags == 0) < 2:
         return float("nan")
-    return visible_error(contour, truth.contour_uv, truth.contour_flags)
+    return visible_error(contour, truth.contour_uv, truth.contour_flags, symmetric)
 
 
 class RenderedSource:
@@ -161,6 +162,10 @@ class RenderedSource:
         if not hasattr(self, "_pool"):
             self._pool = ThreadPoolExecutor(1, "vsreplay-servo-noise")
         self._noise = (k, self._pool.submit(self.session.noise_fields, k))
+
+    def _symmetric(self):
+        """Whether the target looks the same turned about its centre (a disc)."""
+        return self.session.geom.symmetry == "rotation"
 
     def __enter__(self):
         self.open()
@@ -252,13 +257,14 @@ class RenderedSource:
                 return self._lost(np.inf)
             if out.status == LOST or out.contour_px is None:
                 seen = None if out.contour_px is None else np.array(out.contour_px)
-                return self._lost(partial(_tracking_error, seen, plan))
+                return self._lost(partial(_tracking_error, seen, plan, self._symmetric()))
             contour, H = out.contour_px, out.homography
         self._last_contour = np.array(contour, dtype=np.float64)
         # the error against the truth is a record, not a measurement: evaluated after the
         # loop (see run_servo), off the step's critical path
-        self.last_info = {"tracking_error_px": partial(_tracking_error, self._last_contour,
-                                                       plan), "tracker_lost": False}
+        self.last_info = {"tracking_error_px": partial(
+            _tracking_error, self._last_contour, plan, self._symmetric()),
+            "tracker_lost": False}
         step = contour_step(len(contour))
         G = None
         if H is not None and np.all(np.isfinite(H)):
