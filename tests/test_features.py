@@ -383,6 +383,24 @@ def test_closed_form_agrees_with_opencv_on_large_motions():
             assert err < 1e-10
 
 
+def test_where_opencv_returns_nan_the_closed_form_decomposes():
+    # the true Euclidean homography of perspective-strong (320x240) at frame 60: its plane
+    # is parallel to the desired image (normal e3 to rounding), and
+    # cv2.decomposeHomographyMat (OpenCV 4.x) returned NaN for all four solutions
+    H = np.array([[9.8666359996161246e-01, 1.0171756682682957e-01, -4.3784403916654292e-03],
+                  [-1.6269186681455730e-01, 6.4086116097729551e-01, 7.0923789862989829e-04],
+                  [5.1280584226189125e-03, 7.6088797398149388e-01, 8.6493456806926028e-01]])
+    solutions = homography.homography_solutions(H)
+    assert len(solutions) == 4
+    for R, t, n in solutions:
+        assert np.all(np.isfinite(R)) and np.all(np.isfinite(t)) and np.all(np.isfinite(n))
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-12)
+        np.testing.assert_allclose(R + np.outer(t, n), H, atol=1e-12)  # H = R + t n^T
+    # one of them has the normal along the optical axis
+    assert max(abs(n[2]) for _, _, n in solutions) == pytest.approx(1.0, abs=1e-12)
+
+
 @pytest.mark.parametrize("magnitude", [5e-4, 1e-6, 1e-9])
 def test_small_translations_stay_accurate(magnitude):
     """OpenCV returns R = H (not a rotation) for |t/d| < ~5e-4; the closed form does not."""

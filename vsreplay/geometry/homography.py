@@ -169,8 +169,8 @@ def homography_solutions(H_euclidean):
 
     Uses ``cv2.decomposeHomographyMat`` (Malis-Vargas); where OpenCV falls back
     to its pure-rotation branch (``max |H^T H - I| < 1e-3``, i.e. ``|t/d|``
-    below about 5e-4, where it returns ``R = H``, not a rotation) the closed
-    form of Ma et al. is used instead.
+    below about 5e-4, where it returns ``R = H``, not a rotation), or returns
+    non-finite values, the closed form of Ma et al. is used instead.
 
     Parameters
     ----------
@@ -200,7 +200,9 @@ def homography_solutions(H_euclidean):
     S = H.T @ H - np.eye(3)
     if np.abs(S).max() >= 2.0 * _CV_ROTATION_BRANCH:
         k, Rs, ts, ns = cv2.decomposeHomographyMat(H, np.eye(3))
-        if k == 4:
+        # OpenCV 4 can return NaN (seen for a plane parallel to the desired image, its
+        # normal e3 to rounding, in perspective-strong): the closed form then
+        if k == 4 and all(np.all(np.isfinite(a)) for a in (*Rs, *ts, *ns)):
             return [(np.asarray(R, dtype=np.float64), np.asarray(t, dtype=np.float64).ravel(),
                      np.asarray(n, dtype=np.float64).ravel())
                     for R, t, n in zip(Rs, ts, ns, strict=True)]

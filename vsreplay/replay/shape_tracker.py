@@ -100,6 +100,7 @@ class ShapeTrackerConfig:
     colour_ratio_max: float = 2.2
     colour_depths_px: tuple = (2.0, 3.0, 4.0)
     colour_points: bool = True
+    plain_detect_every: int = 10
     # on a plain polygon, a hidden part moves like the rest since the last frame seen whole
     match_anchor: bool = True
     match_iterations: int = 10
@@ -290,6 +291,7 @@ class ShapeTracker:
         self.pt_cur = np.zeros((0, 2))
         self._noise_sigma = None
         self._plain = False
+        self._idle_searches = 0
         if self.cfg.points:
             self._detect_points(gray, np.eye(3))
         self._plain = self._is_plain()
@@ -583,7 +585,12 @@ class ShapeTracker:
             # (occlusion-sweep, mean error: 0.27 px as is, 1.46 px when moved)
             self.pt_cur, self.pt_template = self.pt_cur[keep], self.pt_template[keep]
         if len(self.pt_cur) < self.cfg.point_refill_fraction * self.cfg.max_points:
+            if self._plain and self._idle_searches % self.cfg.plain_detect_every:
+                self._idle_searches += 1
+                return
+            before = len(self.pt_cur)
             self._detect_points(gray, H)
+            self._idle_searches = int(self._plain and len(self.pt_cur) == before)
 
     def _coarse_update(self, gray, x_prev, baseline=None, check_px=None):
         """Image motion of the target's neighbourhood since the last frame, by phase
