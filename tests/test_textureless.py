@@ -530,6 +530,51 @@ def test_an_edge_with_the_occluders_colour_inside_is_not_the_plain_cards():
             == [False, True]
 
 
+def _drifting_balance_frames(n, rng):
+    """The plain card on the background, moving 1 px right and 1 px down every other
+    frame, while the camera's white balance drifts: red gain 1 -> 1.3, blue 1 -> 0.75
+    (the card's chromaticity moves 0.18 in L1, 0.004 a frame). Returns (images, true
+    corner quadrilaterals (n, 4, 2) px: the card fills whole pixels, so its edges lie
+    half a pixel beyond the centres of its outer pixels)."""
+    images, quads = [], []
+    for k in range(n):
+        x0, y0 = 100 + k, 60 + k // 2
+        img = np.empty((240, 320, 3))
+        img[:] = _BACK_RGB
+        img[y0:y0 + 100, x0:x0 + 100] = _CARD_RGB
+        img *= [1.0 + 0.3 * k / (n - 1), 1.0, 1.0 - 0.25 * k / (n - 1)]
+        img = cv2.GaussianBlur(img, (0, 0), 0.8) + rng.normal(0, 1.0, img.shape)
+        images.append(np.clip(np.round(img), 0, 255).astype(np.uint8))
+        quads.append(np.array([[x0, y0], [x0 + 100, y0], [x0 + 100, y0 + 100],
+                               [x0, y0 + 100]], dtype=np.float64) - 0.5)
+    return images, np.array(quads)
+
+
+@pytest.mark.parametrize("adapt", [True, False])
+def test_a_plain_card_is_followed_through_a_white_balance_drift(adapt):
+    """A real camera's white balance and exposure drift; the colour model follows the
+    gains of the edges that match (an occluder's never do). Without that it refuses the
+    card's own edges once its colour has moved past the tolerance, and loses it."""
+    from vsreplay.replay.shape_tracker import ShapeTrackerConfig
+
+    images, quads = _drifting_balance_frames(50, np.random.default_rng(12))
+    tracker = ShapeTracker(ShapeTrackerConfig(colour_adapt=adapt))
+    tracker.init(images[0], _quad_samples(quads[0]))
+    assert tracker._plain
+    lost, worst = 0, 0.0
+    for k in range(1, len(images)):
+        step = tracker.track(images[k])
+        lost += step.status == "lost"
+        worst = max(worst, float(np.mean(np.linalg.norm(
+            step.contour_px - _quad_samples(quads[k]), axis=1))))
+    if adapt:
+        assert lost == 0 and worst < 0.15  # px
+        # red gain 1.3, blue 0.75 at the end: the estimate within 3 %
+        np.testing.assert_allclose(tracker._gain, [1.3, 1.0, 0.75], rtol=0.03)
+    else:
+        assert lost > 0
+
+
 def test_the_compiled_generalised_eigh_is_scipys():
     import scipy.linalg
 

@@ -93,13 +93,15 @@ class ShapeTrackerConfig:
     edge_ratio_sigma: float = 0.25
     # a plain target's colour model (:mod:`vsreplay.replay.colour`): the same surface is
     # within colour_chroma_tol of chromaticity (L1) and a brightness ratio in
-    # [colour_ratio_min, colour_ratio_max] (a shadow), read colour_depths_px inside
+    # [colour_ratio_min, colour_ratio_max] (a shadow), read colour_depths_px inside;
+    # colour_adapt: the first image's colour times the camera's gains, re-estimated a frame
     colour_check: bool = True
     colour_chroma_tol: float = 0.08
     colour_ratio_min: float = 0.45
     colour_ratio_max: float = 2.2
     colour_depths_px: tuple = (2.0, 3.0, 4.0)
     colour_points: bool = True
+    colour_adapt: bool = True
     plain_detect_every: int = 10
     # on a plain polygon, a hidden part moves like the rest since the last frame seen whole
     match_anchor: bool = True
@@ -277,6 +279,7 @@ class ShapeTracker:
         self.residual = np.zeros_like(self.template)  # perspective remainder of the contour
         self._rgb = image if np.ndim(image) == 3 else None
         self._colour_ref = None
+        self._gain = np.ones(3)  # the camera's colour gains since the first image
         if self._rgb is not None:
             self._colour_ref = colour.inside_colour(self._rgb, self.template, normals,
                                                     self.cfg.colour_depths_px)
@@ -307,16 +310,29 @@ class ShapeTracker:
                     and colour.chroma_spread(self._rgb, self.template, c.point_erode_px)
                     <= 0.5 * c.colour_chroma_tol)
 
-    def _colour_ok(self, points, normals, offset):
+    def _colour_ok(self, points, normals, offset, adapt=False):
         """Which edges ``points + offset * normals`` (M,) have the target's own colour
         just inside them (:func:`colour.edges_match`, against the first image's colour at
-        that sample); all True but on a plain target."""
+        that sample times the camera's gains); all True but on a plain target.
+
+        ``adapt``: first re-estimate the gains (white balance and exposure drift), per
+        channel the median ratio of the colour to the reference over the edges that
+        match with the last gains (an occluder's never do), when at least
+        ``min_valid_fraction`` of the samples do."""
         if not self._plain:
             return np.ones(len(points), dtype=bool)
         c = self.cfg
+        if adapt:
+            at = points + np.where(np.isfinite(offset), offset, 0.0)[:, None] * normals
+            col = colour.inside_colour(self._rgb, at, normals, c.colour_depths_px)
+            ok = np.isfinite(offset) & colour.colour_match(
+                col, self._colour_ref * self._gain, c.colour_chroma_tol, c.colour_ratio_min,
+                c.colour_ratio_max)
+            if ok.sum() >= c.min_valid_fraction * len(ok):
+                self._gain = np.median((col[ok] + 1.0) / (self._colour_ref[ok] + 1.0), axis=0)
         return colour.edges_match(self._rgb, points, normals, offset, c.colour_depths_px,
-                                  self._colour_ref, c.colour_chroma_tol, c.colour_ratio_min,
-                                  c.colour_ratio_max)
+                                  self._colour_ref * self._gain, c.colour_chroma_tol,
+                                  c.colour_ratio_min, c.colour_ratio_max)
 
     def _gray(self, image):
         """The image as uint8 gray (the edge search reads it as is), also kept in
@@ -456,7 +472,7 @@ class ShapeTracker:
                                       sigma_prior=sigma, templates=self.profiles,
                                       log_ratios=self.log_ratios)
         valid = np.isfinite(offset) & (np.abs(offset) <= 3.0 * sigma)
-        valid &= self._colour_ok(predicted, normals, offset)
+        valid &= self._colour_ok(predicted, normals, offset, adapt=self.cfg.colour_adapt)
         # a linear measurement of X: n^T (detected - remainder - r*) = n^T (dr/dX) X,
         # the remainder held at its predicted value
         detected = predicted + np.where(np.isfinite(offset), offset, 0.0)[:, None] * normals
@@ -519,7 +535,8 @@ class ShapeTracker:
         the first image's just inside its outline) in the 5x5 px around them."""
         c = self.cfg
         return colour.colour_match(colour.box_colour(self._rgb, q, 2),
-                                   np.median(self._colour_ref, axis=0), c.colour_chroma_tol,
+                                   np.median(self._colour_ref, axis=0) * self._gain,
+                                   c.colour_chroma_tol,
                                    c.colour_ratio_min, c.colour_ratio_max)
 
     def _flow_points(self, x_prev):
