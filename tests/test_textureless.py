@@ -586,3 +586,30 @@ def test_the_compiled_generalised_eigh_is_scipys():
     np.testing.assert_allclose(lam, lam_ref, rtol=1e-10)
     np.testing.assert_allclose(V.T @ M @ V, np.eye(8), atol=1e-10)
     np.testing.assert_allclose(np.abs(V), np.abs(V_ref), atol=1e-8)  # up to sign
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("plain_detect_every", 0, "plain_detect_every: expected an integer >= 1, got 0"),
+    ("plain_detect_every", 2.5, "plain_detect_every: expected an integer >= 1, got 2.5"),
+    ("colour_depths_px", (), "colour_depths_px: expected positive px, got ()"),
+    ("colour_depths_px", (2.0, -1.0), "colour_depths_px: expected positive px"),
+    ("colour_ratio_min", 1.2, "ratios min < 1 < max, got 0.08, 1.2, 2.2"),
+    ("colour_chroma_tol", 0.0, "a tolerance > 0"),
+])
+def test_the_colour_models_settings_are_checked(field, value, message):
+    from vsreplay.replay.shape_tracker import ShapeTrackerConfig
+
+    with pytest.raises(ValueError) as err:
+        ShapeTrackerConfig(**{field: value})
+    assert message in str(err.value)
+
+
+def test_a_grey_frame_after_a_colour_start_is_tracked_without_the_colour_model():
+    rng = np.random.default_rng(6)
+    tracker = ShapeTracker()
+    tracker.init(_card_image(rng), _card_contour())
+    assert tracker._plain
+    step = tracker.track(cv2.cvtColor(_card_image(rng), cv2.COLOR_RGB2GRAY))
+    assert step.status == "tracking"
+    # the same card, not moved: the contour stays on it
+    assert np.mean(np.linalg.norm(step.contour_px - _card_contour(), axis=1)) < 0.2  # px

@@ -146,6 +146,23 @@ class ShapeTrackerConfig:
                  "init_translation_std_px", "match_half_length_px", "point_min_distance_px",
                  "point_drop_px", "flow_margin_px", "coarse_margin_px", "coarse_check_px")
 
+    def __post_init__(self):
+        """Check the colour model's and the corner back-off's fields (their nonsense
+        values would divide by zero or silently refuse every edge)."""
+        if not (isinstance(self.plain_detect_every, int) and self.plain_detect_every >= 1):
+            raise ValueError(f"plain_detect_every: expected an integer >= 1, got "
+                             f"{self.plain_detect_every!r}")
+        depths = tuple(self.colour_depths_px)
+        if not depths or not all(np.isfinite(d) and d > 0 for d in depths):
+            raise ValueError(f"colour_depths_px: expected positive px, got {depths!r}")
+        if not (self.colour_chroma_tol > 0 and 0 < self.colour_ratio_min < 1
+                < self.colour_ratio_max):
+            raise ValueError(
+                "colour_chroma_tol, colour_ratio_min, colour_ratio_max: expected a "
+                "tolerance > 0 and ratios min < 1 < max, got "
+                f"{self.colour_chroma_tol!r}, {self.colour_ratio_min!r}, "
+                f"{self.colour_ratio_max!r}")
+
     def for_width(self, width_px):
         """This configuration for images ``width_px`` wide: the motion and reach
         parameters (:attr:`SCALED_PX`, and the flow window and point erosion) scaled by
@@ -274,7 +291,7 @@ class ShapeTracker:
         self.log_ratios = self.edges.log_ratios(gray, self.template, normals)
         self.H = np.eye(3)
         self._H_seen = np.eye(3)  # the last homography with nothing left to complete
-        self._seen_all = True  # ... and whether the edges fixed all of it then
+        self._seen_all = False  # ... and whether the edges fixed all of it then
         self._completed = False
         self.residual = np.zeros_like(self.template)  # perspective remainder of the contour
         self._rgb = image if np.ndim(image) == 3 else None
@@ -310,6 +327,11 @@ class ShapeTracker:
                     and colour.chroma_spread(self._rgb, self.template, c.point_erode_px)
                     <= 0.5 * c.colour_chroma_tol)
 
+    def _colour_active(self):
+        """Whether the colour model applies to this frame: a plain target, seen in
+        colour (a grey frame after a colour start is taken without it)."""
+        return self._plain and self._rgb is not None and np.ndim(self._rgb) == 3
+
     def _colour_ok(self, points, normals, offset, adapt=False):
         """Which edges ``points + offset * normals`` (M,) have the target's own colour
         just inside them (:func:`colour.edges_match`, against the first image's colour at
@@ -319,7 +341,7 @@ class ShapeTracker:
         channel the median ratio of the colour to the reference over the edges that
         match with the last gains (an occluder's never do), when at least
         ``min_valid_fraction`` of the samples do."""
-        if not self._plain:
+        if not self._colour_active():
             return np.ones(len(points), dtype=bool)
         c = self.cfg
         if adapt:
@@ -522,7 +544,7 @@ class ShapeTracker:
             return
         found = found + np.array([x0, y0], np.float32)
         q = found.reshape(-1, 2).astype(np.float64)
-        if self._plain and c.colour_points:
+        if self._colour_active() and c.colour_points:
             q = q[self._colour_around(q)]
             if len(q) == 0:
                 return
@@ -668,14 +690,23 @@ class ShapeTracker:
     def _edge_support(self, gray, x_prev, *shapes):
         """For each shape vector in ``shapes`` (6,), the number of its contour's normals
         (the last remainder carried) that find an edge of the target's polarity and
-        profile within ``match_half_length_px`` (one search over all their lines)."""
+        profile within ``match_half_length_px`` (one search over all their lines; on a
+        plain target, only edges with its colour inside count, as in the measurement)."""
         pts = [self._contour(X, x_prev)[0] for X in shapes]
         n = len(shapes)
+        points = np.vstack(pts)
+        normals = np.vstack([self._normals(p) for p in pts])
         offset, _ = self.edges.search(
-            gray, np.vstack(pts), np.vstack([self._normals(p) for p in pts]),
-            self.cfg.match_half_length_px, np.tile(self.polarity, n),
+            gray, points, normals, self.cfg.match_half_length_px, np.tile(self.polarity, n),
             templates=np.tile(self.profiles, (n, 1)), log_ratios=np.tile(self.log_ratios, n))
-        return [int(np.count_nonzero(np.isfinite(o))) for o in offset.reshape(n, -1)]
+        found = np.isfinite(offset)
+        if self._colour_active():
+            c = self.cfg
+            found &= colour.edges_match(
+                self._rgb, points, normals, offset, c.colour_depths_px,
+                np.tile(self._colour_ref * self._gain, (n, 1)), c.colour_chroma_tol,
+                c.colour_ratio_min, c.colour_ratio_max)
+        return [int(np.count_nonzero(f)) for f in found.reshape(n, -1)]
 
     def _robust_update(self, z, H):
         """Kalman update with Tukey IRLS (:func:`kalman.update_robust`): outlying edges get
@@ -721,7 +752,7 @@ class ShapeTracker:
                 offset, _ = self.match_edges.search(gray, pts, normals, c.match_half_length_px,
                                                     self.polarity, templates=self.profiles,
                                                     log_ratios=self.log_ratios)
-            if self._plain:
+            if self._colour_active():
                 offset = np.where(self._colour_ok(pts, normals, offset), offset, np.nan)
             self._support = np.count_nonzero(np.isfinite(offset))
             if self._support < c.min_valid_fraction * len(offset):
