@@ -330,12 +330,13 @@ class ShapeTracker:
     def _colour_active(self):
         """Whether the colour model applies to this frame: a plain target, seen in
         colour (a grey frame after a colour start is taken without it)."""
-        return self._plain and self._rgb is not None and np.ndim(self._rgb) == 3
+        return self._plain and self._rgb is not None
 
     def _colour_ok(self, points, normals, offset, adapt=False):
-        """Which edges ``points + offset * normals`` (M,) have the target's own colour
-        just inside them (:func:`colour.edges_match`, against the first image's colour at
-        that sample times the camera's gains); all True but on a plain target.
+        """Which edges ``points + offset * normals`` (K M,: the samples of K contours,
+        one after the other) have the target's own colour just inside them
+        (:func:`colour.edges_match`, against the first image's colour at that sample
+        times the camera's gains); all True but on a plain target.
 
         ``adapt``: first re-estimate the gains (white balance and exposure drift), per
         channel the median ratio of the colour to the reference over the edges that
@@ -352,9 +353,10 @@ class ShapeTracker:
                 c.colour_ratio_max)
             if ok.sum() >= c.min_valid_fraction * len(ok):
                 self._gain = np.median((col[ok] + 1.0) / (self._colour_ref[ok] + 1.0), axis=0)
+        ref = self._colour_ref * self._gain
         return colour.edges_match(self._rgb, points, normals, offset, c.colour_depths_px,
-                                  self._colour_ref * self._gain, c.colour_chroma_tol,
-                                  c.colour_ratio_min, c.colour_ratio_max)
+                                  np.tile(ref, (len(points) // len(ref), 1)),
+                                  c.colour_chroma_tol, c.colour_ratio_min, c.colour_ratio_max)
 
     def _gray(self, image):
         """The image as uint8 gray (the edge search reads it as is), also kept in
@@ -699,13 +701,7 @@ class ShapeTracker:
         offset, _ = self.edges.search(
             gray, points, normals, self.cfg.match_half_length_px, np.tile(self.polarity, n),
             templates=np.tile(self.profiles, (n, 1)), log_ratios=np.tile(self.log_ratios, n))
-        found = np.isfinite(offset)
-        if self._colour_active():
-            c = self.cfg
-            found &= colour.edges_match(
-                self._rgb, points, normals, offset, c.colour_depths_px,
-                np.tile(self._colour_ref * self._gain, (n, 1)), c.colour_chroma_tol,
-                c.colour_ratio_min, c.colour_ratio_max)
+        found = np.isfinite(offset) & self._colour_ok(points, normals, offset)
         return [int(np.count_nonzero(f)) for f in found.reshape(n, -1)]
 
     def _robust_update(self, z, H):
