@@ -103,7 +103,7 @@ def _corners(G, quad):
 
 
 def _run(tracker, frames, quad):
-    tracker.init(frames[0], quad, None)
+    tracker.init(frames[0], quad)
     return [tracker.track(f) for f in frames[1:]]
 
 
@@ -170,7 +170,7 @@ def test_rgb_and_gray_images_give_the_same_estimate(sequence):
 def test_noise_and_black_frames_are_lost_with_the_last_estimate(sequence, name):
     frames, quad, _ = sequence
     tracker = make_baseline(name)
-    tracker.init(frames[0], quad, None)
+    tracker.init(frames[0], quad)
     good = [tracker.track(f) for f in frames[1:4]][-1]
     assert good.status == TRACKING
     noise = np.random.default_rng(7).integers(0, 256, frames[0].shape, dtype=np.uint8)
@@ -187,7 +187,7 @@ def test_tracking_resumes_after_a_lost_frame(sequence, name):
     # KLT has no re-localisation (see its Notes), so it is not in this list.
     frames, quad, truths = sequence
     tracker = make_baseline(name)
-    tracker.init(frames[0], quad, None)
+    tracker.init(frames[0], quad)
     tracker.track(frames[1])
     assert tracker.track(np.zeros_like(frames[0])).status == LOST
     step = tracker.track(frames[2])
@@ -206,7 +206,7 @@ def test_ecc_below_min_cc_is_lost(sequence):
 def test_ecc_non_convergence_is_caught(sequence, monkeypatch):
     frames, quad, _ = sequence
     tracker = EccTracker()
-    tracker.init(frames[0], quad, None)
+    tracker.init(frames[0], quad)
 
     def fail(*args):
         raise cv2.error("synthetic non-convergence")
@@ -232,7 +232,7 @@ def test_degenerate_homographies_are_rejected():
 def test_klt_redetects_with_init_coordinates_through_the_inverse_homography(sequence):
     frames, quad, truths = sequence
     tracker = KltTracker()
-    tracker.init(frames[0], quad, None)
+    tracker.init(frames[0], quad)
     tracker.track(frames[1])
     n_init = tracker.n_points
     # lose three quarters of the points (as an occlusion would), then track one more frame
@@ -254,7 +254,7 @@ def test_klt_redetects_with_init_coordinates_through_the_inverse_homography(sequ
 def test_a_contour_without_area_is_rejected(sequence, name):
     frames, _, _ = sequence
     with pytest.raises(ValueError, match="no area"):
-        make_baseline(name).init(frames[0], [[10.0, 10.0], [50.0, 50.0], [90.0, 90.0]], None)
+        make_baseline(name).init(frames[0], [[10.0, 10.0], [50.0, 50.0], [90.0, 90.0]])
 
 
 # --- ECC specifics ----------------------------------------------------------------------
@@ -293,7 +293,7 @@ def test_ecc_needs_the_template_mask_api(sequence, monkeypatch):
     monkeypatch.delattr(cv2, "findTransformECCWithMask")
     frames, quad, _ = sequence
     with pytest.raises(RuntimeError, match="findTransformECCWithMask"):
-        EccTracker().init(frames[0], quad, None)
+        EccTracker().init(frames[0], quad)
 
 
 def test_scale_matrix_follows_the_resize_pixel_centre_convention():

@@ -94,7 +94,8 @@ CASES = [  # id, argv, message part
     ("external-bool", ["score", "ds", "--external", "bool.npy"], "found dtype bool"),
     ("external-complex", ["score", "ds", "--external", "complex.npy"],
      "found dtype complex128"),
-    ("external-struct", ["score", "ds", "--external", "struct.npy"], "found dtype [("),
+    ("external-struct", ["score", "ds", "--external", "struct.npy"],
+     "found a structured dtype [("),
     ("external-pickled", ["score", "ds", "--external", "pickled.npy"], "pickled.npy"),
     ("report-list-run", ["report", "runs/ds/bad-list", "--out", "r.html"],
      "run.json: expected a JSON object at the top, found list"),
@@ -174,11 +175,14 @@ def test_every_tracker_has_a_step_time_on_a_recording(hostile, capsys):
         assert run["summary"]["precision_at_2px"]["value"] is None, name
 
 
-def test_the_help_lists_the_registered_trackers():
-    from vsreplay.cli import TRACKER_NAMES
-    from vsreplay.replay.scoring import tracker_names
+def test_the_help_lists_the_registered_trackers(capsys):
+    from vsreplay.replay.registry import BUILTINS
 
-    assert sorted(TRACKER_NAMES) == sorted(tracker_names())
+    with pytest.raises(SystemExit):
+        main(["score", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    contour = [n for n, e in BUILTINS.items() if e.capabilities.output == "contour"]
+    assert f"built in ({', '.join(contour)})" in text and contour[0] == "seed"
 
 
 def test_every_option_has_help():

@@ -19,6 +19,7 @@ from scipy.stats import chi2
 from vsreplay.geometry import homography, se3
 from vsreplay.geometry.camera import PinholeCamera
 from vsreplay.replay import metrics
+from vsreplay.replay.registry import TrackerEntry
 
 # --------------------------------------------------------------------------- references
 
@@ -346,16 +347,16 @@ class _Recording:
 
 class _Scripted:
     """A tracker whose step on frame k is ``script(k, init_contour)`` (a TrackStep, or an
-    exception to raise); records every init as (frame, contour, camera)."""
+    exception to raise); records every init as (frame, contour, its factory's camera)."""
 
     name = "scripted"
     inits: ClassVar[list] = []
 
-    def __init__(self, script, init_error=None):
-        self.script, self.init_error = script, init_error
+    def __init__(self, script, init_error=None, camera=None):
+        self.script, self.init_error, self.camera = script, init_error, camera
 
-    def init(self, image, contour_px, camera):
-        _Scripted.inits.append((int(image[0, 0]), np.array(contour_px), camera))
+    def init(self, image, contour_px):
+        _Scripted.inits.append((int(image[0, 0]), np.array(contour_px), self.camera))
         if self.init_error is not None and self.init_error(int(image[0, 0])):
             raise RuntimeError("cannot start " + "x" * 300)
         self.c0 = np.array(contour_px)
@@ -381,8 +382,13 @@ def _run(uv, script, flags=None, **kw):
     _Scripted.inits = []
     init_error = kw.pop("init_error", None)
     calls = []
-    rows, contours = run_tracker(lambda: _Scripted(script, init_error), _Recording(uv, flags),
-                                 Protocol(**kw), progress=calls.append)
+    def factory(camera, fps):  # a factory that names them gets the sequence's camera, fps
+        assert fps == 25.0
+        return _Scripted(script, init_error, camera)
+
+    entry = TrackerEntry("scripted", factory)
+    rows, contours = run_tracker(entry, _Recording(uv, flags), Protocol(**kw),
+                                 progress=calls.append)
     return rows, contours, calls
 
 
@@ -511,15 +517,21 @@ def test_nees_is_recorded_from_the_trackers_shape_error():
             e = (true_contour_px - self.c0).mean(axis=0)  # the truth's drift, px
             return float(e @ np.linalg.solve(step.covariance, e)), 2
 
+    from vsreplay.replay.registry import Capabilities
     from vsreplay.replay.runner import Protocol, run_tracker
 
     script = {1: TrackStep(uv[1], None, covariance=P), 2: TrackStep(uv[2], None)}
-    rows, _ = run_tracker(lambda: WithNees(lambda k, c0: script[k]), _Recording(uv),
-                          Protocol())
+    with_cov = TrackerEntry("nees", lambda: WithNees(lambda k, c0: script[k]),
+                            capabilities=Capabilities(covariance=True))
+    rows, _ = run_tracker(with_cov, _Recording(uv), Protocol())
     # frame 1 moved (2, 1) px from frame 0: e^T P^-1 e = 4/4 + 1/9
     assert rows[1]["nees"] == pytest.approx(1 + 1 / 9, abs=1e-12)
     assert rows[1]["nees_dof"] == 2
     assert "nees" not in rows[2]  # no covariance in that step
+    # a tracker that does not declare a covariance is not asked for its NEES
+    rows, _ = run_tracker(lambda: WithNees(lambda k, c0: script[k]), _Recording(uv),
+                          Protocol())
+    assert "nees" not in rows[1]
 
 
 def test_a_tracker_that_cannot_start_fails_its_init_frame():
@@ -768,7 +780,7 @@ class _Replay:
     def __init__(self, steps, start):
         self.steps, self.k = steps, start
 
-    def init(self, image, contour_px, camera):
+    def init(self, image, contour_px):
         pass
 
     def track(self, image):
@@ -1024,9 +1036,9 @@ def test_run_loop_timings_and_row_types():
     uv = _square_truth(T=3)
 
     class Slow(_Scripted):
-        def init(self, image, contour_px, camera):
+        def init(self, image, contour_px):
             time.sleep(0.02)
-            super().init(image, contour_px, camera)
+            super().init(image, contour_px)
 
         def track(self, image):
             time.sleep(0.02)
@@ -1137,9 +1149,9 @@ def test_run_json_of_a_scored_dataset(small_book, tmp_path):
             super().__init__(steps, start)
             self.gain = 0.5
 
-    # (the factory is called once more for the configuration)
-    run = score_dataset(ds, "mine", tmp_path / "run", Protocol(fail_px=8.0, skip=1),
-                        factory=lambda: Tracker(steps, next(starts, None)))
+    # (the factory is called at each initialisation; the configuration is the first's)
+    run = score_dataset(ds, TrackerEntry("mine", lambda: Tracker(steps, next(starts))),
+                        tmp_path / "run", Protocol(fail_px=8.0, skip=1))
     assert run == json.loads((tmp_path / "run" / "run.json").read_text())
     assert run["dataset"] == {
         "path": str(small_book.resolve()), "scenario": ds.manifest["scenario"],
@@ -1148,7 +1160,9 @@ def test_run_json_of_a_scored_dataset(small_book, tmp_path):
             (small_book / "manifest.json").read_bytes()).hexdigest()}
     assert run["protocol"] == {"fail_px": 8.0, "skip_frames": 1,
                                "reinit": "true contour of the frame after the skip"}
-    assert run["tracker"] == {"name": "mine", "config": {"gain": 0.5}}  # its numbers
+    # its plain numbers (the first tracker's, made for frame 0: k = 0), as it was made
+    assert run["tracker"] == {"name": "mine", "origin": "a Python factory",
+                              "capabilities": "contour", "config": {"k": 0, "gain": 0.5}}
     assert run["vsreplay_version"] and run["metric_spec_version"] == "1.0"
     assert run["summary"]["failures"] == {"value": 1, "unit": "count"}
     # the occlusion bins count the scored and the failed frames (4 and 1), not init/skip

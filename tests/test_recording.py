@@ -14,6 +14,7 @@ from rerun.chunk import RrdReader
 from vsreplay.dataset import open_dataset
 from vsreplay.errors import InputError
 from vsreplay.replay.api import TrackStep
+from vsreplay.replay.registry import TrackerEntry
 from vsreplay.replay.runner import Protocol
 from vsreplay.replay.scoring import score_dataset
 from vsreplay.reports import recording as R
@@ -85,7 +86,7 @@ class _Stepper:
 
     name = "stepper"
 
-    def init(self, image, contour_px, camera):
+    def init(self, image, contour_px):
         self.c, self.k = np.asarray(contour_px, float), 0
 
     def track(self, image):
@@ -101,8 +102,8 @@ def replay_run(tmp_path_factory):
     ds = open_dataset(make_dataset(root, "book-clean", [
         "frames=9", "camera.width=320", "camera.height=240", "camera.fx=300.0",
         "camera.fy=300.0"]))
-    score_dataset(ds, "stepper", root / "run", Protocol(fail_px=10.0, skip=2),
-                  factory=_Stepper, config={"offset_px": [1.0, -0.5]})
+    score_dataset(ds, TrackerEntry("stepper", _Stepper, config={"offset_px": [1.0, -0.5]}),
+                  root / "run", Protocol(fail_px=10.0, skip=2))
     out = root / "out" / "run.rrd"
     R.record_replay_run(root / "run", out)
     return ds, root / "run", out

@@ -85,7 +85,7 @@ def test_the_rendered_frames_are_a_valid_dataset_that_replays_offline(book_runs,
 
 
 def test_dot_tracker_finds_rendered_dots_to_a_third_of_a_pixel():
-    from vsreplay.servo.dots import DotTracker
+    from vsreplay.replay.dots import DotTracker
 
     for name in ("tetrahedron-table1", "stereo-square"):
         spec, _ = load_scenario(name, [])
@@ -97,7 +97,9 @@ def test_dot_tracker_finds_rendered_dots_to_a_third_of_a_pixel():
                 n = sum(1 for c in row if c.startswith("point") and c.endswith("_z"))
                 true = np.array([[row[f"point{i}_u"], row[f"point{i}_v"]] for i in range(n)])
                 # started 1.5 px off (a user's click), it finds the centroids
-                left, _ = DotTracker(s.camera, true + 1.5).track(images)
+                tracker = DotTracker()
+                tracker.init(true + 1.5)
+                left, _ = tracker.track(images)
                 assert np.max(np.linalg.norm(left - true, axis=1)) < 0.33, (name, k)
 
 
@@ -116,7 +118,7 @@ class _Breaks:
 
     name = "breaks"
 
-    def init(self, image, contour_px, camera):
+    def init(self, image, contour_px):
         pass
 
     def track(self, image):
@@ -126,13 +128,10 @@ class _Breaks:
 @pytest.mark.parametrize("on_lost, reason, steps", [("stop", "lost", 1), ("hold", "step_cap", 6)])
 def test_a_tracker_that_fails_mid_servo_ends_the_run_with_its_reason(tmp_path, monkeypatch,
                                                                       on_lost, reason, steps):
-    import vsreplay.replay.scoring as scoring
-
-    real = scoring.make_tracker_factory
-    monkeypatch.setattr(scoring, "make_tracker_factory",
-                        lambda name, fps=25.0: _Breaks if name == "klt" else real(name, fps))
+    # a plug-in tracker (this module's class, by module:Factory) in the closed loop
     spec, base = load_servo_spec("book-hybrid-rendered", [
-        "source='rendered:klt'", "control.max_steps=6", f"control.on_lost={on_lost!r}"])
+        "source='rendered:test_rendered_servo:_Breaks'", "control.max_steps=6",
+        f"control.on_lost={on_lost!r}"])
     result, _, run = runs.run_to_folder(spec, base, tmp_path / "run")
     assert result.stop_reason == reason and result.steps == steps
     assert run["stop_reason"] == reason
@@ -164,21 +163,25 @@ def test_the_report_shows_the_rendered_views_and_the_tracking_error(book_runs, t
 def test_the_dot_trackers_first_call_reports_only_dots_it_found():
     import cv2
 
-    from vsreplay.servo.dots import DotTracker
+    from vsreplay.replay.dots import DotTracker
 
     img = np.full((120, 160), 200, np.uint8)
     dots = np.array([[40.0, 40.0], [120.0, 40.0], [120.0, 90.0], [40.0, 90.0]])
     for u, v in dots[:3]:  # the fourth dot is not in the image (hidden)
         cv2.circle(img, (int(u), int(v)), 4, 20, -1, cv2.LINE_AA)
-    left, _ = DotTracker(None, dots + 0.7).track([img])
+    tracker = DotTracker()
+    tracker.init(dots + 0.7)
+    left, _ = tracker.track([img])
     assert np.all(np.isfinite(left[:3])) and np.all(np.isnan(left[3]))
     np.testing.assert_allclose(left[:3], dots[:3], atol=0.1)
     # a start far outside the image or NaN: not found, no error
     far = np.vstack([dots[:3], [[500.0, -300.0]]])
-    left, _ = DotTracker(None, far).track([img])
+    tracker.init(far)
+    left, _ = tracker.track([img])
     assert np.all(np.isnan(left[3]))
     nan = np.vstack([dots[:3], [[np.nan, np.nan]]])
-    left, _ = DotTracker(None, nan).track([img])
+    tracker.init(nan)
+    left, _ = tracker.track([img])
     assert np.all(np.isnan(left[3])) and np.all(np.isfinite(left[:3]))
 
 

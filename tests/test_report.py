@@ -402,3 +402,7 @@ def test_tracker_colours_are_fixed_across_reports():
     assert b["mine"] not in TRACKER_COLORS.values()
     c = tracker_colors(["seed [a]", "seed [b]", "x", "y"])
     assert c["seed [a]"] == TRACKER_COLORS["seed"] and len(set(c.values())) == 4
+    # any other name: the same colour in every report that does not hold a clash
+    assert tracker_colors(["trax:mine"])["trax:mine"] == \
+        tracker_colors(["ecc", "trax:mine", "seed"])["trax:mine"]
+    assert set(TRACKER_COLORS) == {"seed", "ecc", "klt", "orb", "sift"}

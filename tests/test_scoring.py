@@ -71,7 +71,7 @@ class _Diverging:
 
     name = "bad"
 
-    def init(self, image, contour_px, camera):
+    def init(self, image, contour_px):
         self.c, self.k = np.asarray(contour_px, float), 0
 
     def track(self, image):

@@ -9,13 +9,12 @@ import numpy as np
 import pytest
 
 from vsreplay.errors import SpecError
-from vsreplay.geometry.homography import apply_homography
+from vsreplay.geometry.homography import apply_homography, hartley_normalizer
 from vsreplay.replay import metrics, robust
 from vsreplay.replay.colour import chroma_spread, colour_match, edges_match, inside_colour
 from vsreplay.replay.shape_tracker import (
     NOISE_MIN_EIG_P999,
     ShapeTracker,
-    _normalizer,
     noise_sigma,
 )
 from vsreplay.synth.scenarios import load_scenario
@@ -163,7 +162,7 @@ def test_a_plain_disc_gets_no_interior_points_a_textured_one_does():
 
 
 def _system(points, normals, keep=None):
-    T = _normalizer(points)
+    T = hartley_normalizer(points)
     ps = apply_homography(T, points)
     Hn = np.eye(3)
     rows = robust.homography_rows(Hn, ps, normals)

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_lyapunov
 
-from vsreplay.geometry.homography import apply_homography
+from vsreplay.geometry.homography import apply_homography, homography_from_points
 from vsreplay.replay import bspline, kalman
 from vsreplay.replay.edges import EdgeSearch
-from vsreplay.replay.shape_tracker import ShapeTracker, ShapeTrackerConfig, homography_from_points
+from vsreplay.replay.shape_tracker import ShapeTracker, ShapeTrackerConfig
 
 # --------------------------------------------------------------------------- B-splines
 

@@ -13,9 +13,6 @@ from pathlib import Path
 from vsreplay.errors import InputError, VsreplayError
 
 DEFAULT_SCENARIO = "book-clutter-shadows"
-#: The built-in trackers (tests check this against the registry without importing it here:
-#: the CLI starts without OpenCV).
-TRACKER_NAMES = ("seed", "ecc", "klt", "orb", "sift")
 DEFAULT_DEMO_FRAMES = 50
 
 
@@ -26,6 +23,18 @@ def _size(text):
         raise argparse.ArgumentTypeError(
             f"expected WIDTHxHEIGHT like 640x480, got {text!r}") from None
     return w, h
+
+
+def _contour_builtins():
+    from vsreplay.replay.registry import BUILTINS
+
+    return [n for n, e in BUILTINS.items() if e.capabilities.output != "points"]
+
+
+def _trackers_file(parser):
+    parser.add_argument("--trackers-file", type=Path, metavar="FILE",
+                        help="the file defining trax:NAME trackers (default: trackers.toml "
+                        "in the working folder, if there is one)")
 
 
 def _parser():
@@ -49,9 +58,15 @@ def _parser():
 
     sc = sub.add_parser("score", help="run trackers over datasets and score them")
     sc.add_argument("datasets", type=Path, nargs="*", help="dataset folders")
-    sc.add_argument("--tracker", action="append", dest="trackers",
-                    help=f"tracker name, repeatable: {', '.join(TRACKER_NAMES)} (default: seed "
-                    f"and ecc)")
+    sc.add_argument("--tracker", action="append", dest="trackers", metavar="TRACKER",
+                    help=f"a tracker, repeatable (default: seed and ecc): built in "
+                    f"({', '.join(_contour_builtins())}), an installed plug-in, "
+                    f"package.module:Factory or trax:NAME, each with options as "
+                    f"NAME?key=value&key=value; 'vsreplay trackers' lists them")
+    _trackers_file(sc)
+    sc.add_argument("--tracker-timeout", type=float, metavar="SECONDS",
+                    help="per-frame time limit of the plug-in and TraX trackers (default "
+                    "30 s, or the trackers file's timeout_s): a call past it is a failure")
     sc.add_argument("--out", type=Path, default=Path("runs"), help="root of the run folders")
     sc.add_argument("--images", type=Path, help="score a plain image folder instead")
     sc.add_argument("--init", type=Path, help="initial contour of --images (u v per line; a "
@@ -72,6 +87,14 @@ def _parser():
     sc.add_argument("--record", action="store_true", help="add a rerun recording "
                     "(recording.rrd: frames, true and tracked contours, camera, errors) to "
                     "each dataset run folder")
+    sc.add_argument("--results-format", default="auto",
+                    choices=["auto", "corners", "homography", "contours", "vot"],
+                    help="the --external file's format (default auto: .npy contours; text "
+                    "of 8 numbers a line corners, 9 a homography; a VOT results file by its "
+                    "special codes and regions)")
+    tr = sub.add_parser("trackers", help="list every tracker that can be named: built in, "
+                        "installed plug-ins, the trackers file's TraX trackers")
+    _trackers_file(tr)
     rp = sub.add_parser("report", help="write an HTML report of run folders")
     rp.add_argument("runs", type=Path, nargs="+", help="run folders, or roots holding them")
     rp.add_argument("--out", type=Path, required=True, help="the HTML file to write")
@@ -92,8 +115,10 @@ def _parser():
                     "scenario with --law; 'list' lists what there is")
     sv.add_argument("--law", help="the control law (overrides the spec's)")
     sv.add_argument("--source", help="feature source: truth, noise:MODEL, rendered[:TRACKER] "
-                    "(each step rendered and tracked; default tracker seed, dots for point "
-                    "targets), or replay:RUN_DIR (the errors of a replay run)")
+                    "(each step rendered and tracked by any tracker 'vsreplay trackers' "
+                    "lists, a plug-in or trax:NAME; default seed, dots for point targets), "
+                    "or replay:RUN_DIR (the errors of a replay run)")
+    _trackers_file(sv)
     sv.add_argument("--robot", help="free, gantry, arm, or a URDF file")
     sv.add_argument("--gain", type=float, help="λ, 1/s")
     sv.add_argument("--dt", type=float, help="control period, s")
@@ -127,11 +152,13 @@ def _parser():
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
 
     ex = sub.add_parser("export", help="rerun recordings and TUM trajectories of run "
-                        "folders and datasets")
+                        "folders and datasets; 'export vot DATASET ... OUT': a VOT toolkit "
+                        "dataset")
     ex.add_argument("paths", type=Path, nargs="+", help="replay run folders, servo run "
-                    "folders or dataset folders")
-    ex.add_argument("--out", type=Path, required=True, help="folder to write NAME.rrd "
-                    "(runs) and NAME.tum (servo runs, datasets: the camera trajectory) into")
+                    "folders or dataset folders; or the word vot, dataset folders and the "
+                    "VOT dataset folder to write")
+    ex.add_argument("--out", type=Path, help="folder to write NAME.rrd (runs) and NAME.tum "
+                    "(servo runs, datasets: the camera trajectory) into")
     ex.add_argument("--force", action="store_true", help="replace existing files")
 
     synth = sub.add_parser("synth", help="generate, validate and inspect datasets")
@@ -320,10 +347,11 @@ def _same_dataset(out, spec):
         m["generator"].get("packages") == generator_packages()
 
 
-def _score_all(datasets, trackers, out_root, *, external=None, replace=False, record=False):
-    """Score ``trackers`` (and an external results file ``(path, name)`` on the first
-    dataset) into ``out_root/<dataset folder>/<tracker>``; every destination is checked
-    before any work, so a refusal leaves everything as it was."""
+def _score_all(datasets, trackers, out_root, *, external=None, replace=False, record=False,
+               trackers_file=None, timeout_s=None):
+    """Score ``trackers`` (and an external results file ``(path, name, format)`` on the
+    first dataset) into ``out_root/<dataset folder>/<tracker>``; every destination is
+    checked before any work, so a refusal leaves everything as it was."""
     from tqdm import tqdm
 
     from vsreplay.dataset import open_dataset, validate_dataset
@@ -331,42 +359,60 @@ def _score_all(datasets, trackers, out_root, *, external=None, replace=False, re
     from vsreplay.replay.scoring import (
         check_run_destination,
         check_scorable,
-        make_tracker_factory,
         score_dataset,
         score_external,
         write_scorecard,
     )
 
-    for name in trackers:
-        make_tracker_factory(name)  # unknown names fail before any work
+    entries = _resolve_trackers(trackers, trackers_file, timeout_s)  # bad names fail first
     labels = _run_labels(datasets)
     inputs = [*datasets] + ([external[0]] if external else [])
     check_destination(out_root, inputs, "--out")
-    jobs = [(path, label, name) for path, label in zip(datasets, labels, strict=True)
-            for name in trackers]
+    jobs = [(path, label, entry) for path, label in zip(datasets, labels, strict=True)
+            for entry in entries]
     if external:
-        jobs.insert(0, (datasets[0], labels[0], external[1]))
-    for _, label, name in jobs:
+        jobs.insert(0, (datasets[0], labels[0], None))
+    for _, label, entry in jobs:
+        name = external[1] if entry is None else entry.label
         check_run_destination(out_root / label / name, inputs, replace)
     opened = {path: open_dataset(path) for path in datasets}
     for ds in opened.values():
         check_scorable(ds)
-    _say_if_compiling(trackers)
+    _say_if_compiling(entries)
     run_dirs, validated = [], set()
-    for path, label, name in jobs:
-        ds, out = opened[path], out_root / label / name
+    for path, label, entry in jobs:
+        ds = opened[path]
+        out = out_root / label / (external[1] if entry is None else entry.label)
         if path not in validated:
             validate_dataset(ds)
             validated.add(path)
-        if external and name == external[1] and path == datasets[0]:
-            score_external(ds, external[0], name, out, replace=replace)
+        if entry is None:
+            score_external(ds, external[0], external[1], out, replace=replace,
+                           fmt=external[2])
         else:
-            with tqdm(total=ds.n_frames, desc=f"score {name} on {label}", disable=None,
+            with tqdm(total=ds.n_frames, desc=f"score {entry.label} on {label}", disable=None,
                       unit="frame", file=sys.stderr, leave=False) as bar:
-                score_dataset(ds, name, out, progress=lambda n: bar.update(n - bar.n),
+                score_dataset(ds, entry, out, progress=lambda n: bar.update(n - bar.n),
                               replace=replace, before_commit=_replay_recorder(ds, out, record))
         run_dirs.append(out)
     return write_scorecard(out_root, run_dirs, inputs=inputs), run_dirs
+
+
+def _resolve_trackers(names, trackers_file=None, timeout_s=None):
+    """The registry entries of ``names``; two that would share a run folder are refused."""
+    from vsreplay.replay.registry import resolve
+
+    if timeout_s is not None and not (0 < timeout_s <= 86400):
+        raise InputError(f"--tracker-timeout {timeout_s}: expected seconds in (0, 86400]")
+    entries, seen = [], {}
+    for name in names:
+        entry = resolve(name, trackers_file, timeout_s=timeout_s)
+        if entry.label in seen:
+            raise InputError(f"--tracker {name!r}: its runs would share the folder "
+                             f"'{entry.label}' with --tracker {seen[entry.label]!r}")
+        seen[entry.label] = name
+        entries.append(entry)
+    return entries
 
 
 def _replay_recorder(ds, out, record):
@@ -399,10 +445,10 @@ def _servo_recorder(out, record):
     return hook
 
 
-def _say_if_compiling(trackers):
+def _say_if_compiling(entries):
     from vsreplay.replay.scoring import kernels_cached
 
-    if "seed" in trackers and not kernels_cached():
+    if any(e.name == "seed" for e in entries) and not kernels_cached():
         print("vsreplay: compiling the seed tracker's kernels (first run only, about 10 s)",
               file=sys.stderr)
 
@@ -460,16 +506,14 @@ def cmd_score(args):
     from vsreplay.outputs import check_destination, single_component
     from vsreplay.replay.scoring import (
         check_run_destination,
-        make_tracker_factory,
         read_init_contour,
         score_images,
         write_scorecard,
     )
 
     trackers = args.trackers or ["seed", "ecc"]
-    for name in trackers:
-        make_tracker_factory(name)  # unknown names fail before any work
     if args.images is not None:
+        entries = _resolve_trackers(trackers, args.trackers_file, args.tracker_timeout)
         if args.init is None:
             raise InputError("--images needs --init CONTOUR.txt (one 'u v' line per point)")
         label = single_component(args.images.resolve().name,
@@ -478,13 +522,13 @@ def cmd_score(args):
         check_destination(args.out, inputs, "--out")
         folder = ImageFolder(args.images, corners=args.corners, fps=args.fps)
         contour = read_init_contour(args.init, args.init_kind, size=folder.size)
-        for name in trackers:
-            check_run_destination(args.out / label / name, inputs, args.force)
-        _say_if_compiling(trackers)
+        for entry in entries:
+            check_run_destination(args.out / label / entry.label, inputs, args.force)
+        _say_if_compiling(entries)
         outs = []
-        for name in trackers:
-            out = args.out / label / name
-            score_images(folder, contour, name, out, fps=args.fps, replace=args.force,
+        for entry in entries:
+            out = args.out / label / entry.label
+            score_images(folder, contour, entry, out, fps=args.fps, replace=args.force,
                          inputs=inputs)
             outs.append(out)
         _print_image_runs(outs)
@@ -500,12 +544,13 @@ def cmd_score(args):
                              f"{len(args.datasets)}")
         name = single_component(args.name, "--name")
         trackers = args.trackers or []
-        if name in trackers:
+        if name in [e.label for e in _resolve_trackers(trackers, args.trackers_file)]:
             raise InputError(f"--name {name!r}: also given as --tracker; the runs would share "
                              f"one folder, choose another --name")
-        external = (args.external, name)
+        external = (args.external, name, args.results_format)
     card, _ = _score_all(args.datasets, trackers, args.out, external=external,
-                         replace=args.force, record=args.record)
+                         replace=args.force, record=args.record,
+                         trackers_file=args.trackers_file, timeout_s=args.tracker_timeout)
     _print_scorecard(card)
     print(f"runs: {args.out} (scorecard.json)")
 
@@ -548,7 +593,23 @@ def cmd_sweep(args):
         print(f"  failed: {f['sequence']} {f['unit']} {f['tracker']}: {f['message']}")
 
 
+def _export_vot(args):
+    from vsreplay.reports.vot_export import export_vot
+
+    if args.out is not None or len(args.paths) < 3:
+        raise InputError("export vot: expected 'vsreplay export vot DATASET ... OUT' (the "
+                         "VOT dataset folder to write last, no --out)")
+    *datasets, out = args.paths[1:]
+    for name, frames in export_vot(datasets, out, replace=args.force):
+        print(f"vot {name}: {frames} frames -> {out / name}")
+    print(f"VOT dataset: {out} (list.txt)")
+
+
 def cmd_export(args):
+    if str(args.paths[0]) == "vot":
+        return _export_vot(args)
+    if args.out is None:
+        raise InputError("export: --out DIR is required (or 'export vot DATASET ... OUT')")
     from vsreplay.dataset import is_dataset
     from vsreplay.outputs import check_destination
     from vsreplay.replay.scoring import is_run_folder
@@ -665,6 +726,8 @@ def cmd_servo(args):
                 overrides.append(f"{key}={flag!r}")
         if args.interaction:
             overrides.append(f"control.interaction={json.dumps(args.interaction)}")
+        if args.trackers_file is not None:
+            overrides.append(f"trackers_file={json.dumps(str(args.trackers_file.resolve()))}")
         spec, base = load_servo_spec(name, overrides, law=args.law)
         label = single_component(spec.name, "servo scenario name")
         prepare(spec, base)  # every bad input fails before any run
@@ -745,7 +808,22 @@ def _servo_list():
         print(f"  {name:<24} {desc}")
 
 
-_COMMANDS = {"demo": cmd_demo, "score": cmd_score, "report": cmd_report, "gate": cmd_gate,
+def cmd_trackers(args):
+    from vsreplay.replay.registry import OUTPUTS, list_trackers
+
+    entries = list_trackers(args.trackers_file)
+    width = max(len(e.name) for e in entries)
+    for e in entries:
+        print(f"{e.name:<{width}}  {e.capabilities.summary():<32}  {e.origin}")
+        if e.description:
+            print(f"{'':<{width}}  {e.description}")
+    print("\noutputs: " + "; ".join(f"{k}: {v}" for k, v in OUTPUTS.items()))
+    print("also: package.module:Factory (a Python factory), trax:NAME (a trackers file's), "
+          "any with options NAME?key=value&key=value (see docs/trackers.md)")
+
+
+_COMMANDS = {"demo": cmd_demo, "trackers": cmd_trackers, "score": cmd_score,
+             "report": cmd_report, "gate": cmd_gate,
              "servo": cmd_servo, "export": cmd_export, "sweep": cmd_sweep,
              "list": cmd_list, "generate": cmd_generate,
              "validate": cmd_validate, "info": cmd_info}
@@ -754,18 +832,23 @@ _COMMANDS = {"demo": cmd_demo, "score": cmd_score, "report": cmd_report, "gate":
 def main(argv=None):
     """Entry point of the ``vsreplay`` command; returns the exit status."""
     args = _parser().parse_args(argv)
-    from vsreplay.outputs import interrupt_on_sigterm
+    from vsreplay.outputs import interrupt_on_sigterm, interrupted
 
     interrupt_on_sigterm()  # clean up partial output on kill -TERM
     name = args.synth_command if args.command == "synth" else args.command
     try:
         rc = _COMMANDS[name](args)
-    except VsreplayError as e:
-        print(f"vsreplay: error: {e}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("vsreplay: interrupted", file=sys.stderr)
         return 130
+    except BaseException as e:
+        if interrupted():  # what the interruption broke on its way out
+            print("vsreplay: interrupted", file=sys.stderr)
+            return 130
+        if isinstance(e, VsreplayError):
+            print(f"vsreplay: error: {e}", file=sys.stderr)
+            return 2
+        raise
     return rc or 0
 
 

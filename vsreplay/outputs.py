@@ -23,6 +23,7 @@ import json
 import os
 import shutil
 import signal
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -33,16 +34,37 @@ MARKER = ".vsreplay-partial"
 """File inside every partial folder: what vsreplay created and may delete."""
 
 
+_INTERRUPTED = []
+
+
 def _interrupt(signum, frame):
+    _INTERRUPTED.append(signum)
     raise KeyboardInterrupt
 
 
+def _excepthook(kind, value, tb, _default=sys.excepthook):
+    if _INTERRUPTED and not issubclass(kind, KeyboardInterrupt):
+        print(f"KeyboardInterrupt (signal {_INTERRUPTED[0]}; then {kind.__name__}: "
+              f"{str(value)[:200]})", file=sys.stderr)
+        return
+    _default(kind, value, tb)
+
+
 def interrupt_on_sigterm():
-    """Make ``kill -TERM`` raise :class:`KeyboardInterrupt` in the main thread, as
-    Ctrl-C does, so that a writer killed that way still removes its partial folder
-    (rule 4) instead of leaving it for the next run to clear. Every entry point that
-    writes (the CLI, the benchmarks) calls it first."""
+    """Make ``kill -TERM`` (and Ctrl-C) raise :class:`KeyboardInterrupt` in the main
+    thread, so that a writer killed that way still removes its partial folder (rule 4)
+    instead of leaving it for the next run to clear, and remember that it came: an error
+    raised after it (a library interrupted half-way through an import or a C call) is its
+    consequence, reported as the interruption (:func:`interrupted`). Every entry point
+    that writes (the CLI, the benchmarks) calls it first."""
     signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
+    sys.excepthook = _excepthook
+
+
+def interrupted():
+    """Whether SIGINT or SIGTERM arrived in this process."""
+    return bool(_INTERRUPTED)
 
 
 def single_component(name, what):
@@ -291,7 +313,10 @@ class AtomicDir:
 
     def commit(self):
         """Move the partial folder into place (replacing ``dest`` if allowed); returns
-        ``dest``."""
+        ``dest``. Not after an interruption (:func:`interrupted`): what was interrupted
+        half-way may have been swallowed by a library and left the output wrong."""
+        if interrupted():
+            raise KeyboardInterrupt
         self._check_existing()
         (self.tmp / MARKER).unlink()
         old = None
@@ -339,6 +364,8 @@ def write_file_atomic(path, data, *, inputs=(), what="file"):
         try:
             with open(tmp, "xb") as f:
                 f.write(payload)
+            if interrupted():
+                raise KeyboardInterrupt
             os.replace(tmp, path)
         except OSError as e:
             with contextlib.suppress(OSError):

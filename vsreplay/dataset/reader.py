@@ -14,6 +14,7 @@ import json
 import math
 import os
 import re
+import stat
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +40,7 @@ from vsreplay.dataset.format import (
     PNG_SLACK_BYTES,
     frame_name,
 )
-from vsreplay.errors import DatasetError
+from vsreplay.errors import DatasetError, InputError
 from vsreplay.geometry.camera import PinholeCamera, StereoRig
 
 
@@ -369,6 +370,53 @@ def _dtype_name(dt):
     return f"{dt.name} ({dt.str})"
 
 
+def _read_npy_header(path, what, error):
+    """``(shape, fortran, dtype, data offset, file size)`` of a regular ``.npy`` file."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as e:
+        raise error(f"{path}: cannot read {what}: {e.strerror or e}") from None
+    with os.fdopen(fd, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+            raise error(f"{path}: cannot read {what}: expected a regular file")
+        try:
+            version = np.lib.format.read_magic(f)
+            if version == (1, 0):
+                shape, fortran, dt = np.lib.format.read_array_header_1_0(f)
+            elif version in ((2, 0), (3, 0)):
+                shape, fortran, dt = np.lib.format.read_array_header_2_0(f)
+            else:
+                raise ValueError(f"unknown .npy format version {version}")
+        except (ValueError, SyntaxError, TypeError) as e:  # a bad magic string or header
+            raise error(f"{path}: not a .npy array file: {e}") from None
+        except OSError as e:
+            raise error(f"{path}: cannot read {what}: {e.strerror or e}") from None
+        return tuple(shape), fortran, dt, f.tell(), size
+
+
+def _check_npy_size(path, shape, dt, offset, size, what, error):
+    n_bytes = offset + math.prod(shape) * dt.itemsize
+    if size != n_bytes:
+        state = "truncated" if size < n_bytes else "longer than its header says"
+        raise error(f"{path}: {state}: {size} bytes, expected {n_bytes} for {what}")
+
+
+def npy_header(path, what="array", error=InputError):
+    """The ``(shape, dtype)`` of a ``.npy`` file read elsewhere, from its header, after
+    checking that it is one, holds numbers (no Python objects, no structure), is in C
+    order and is exactly as long as its header says: a header promising terabytes is
+    refused before anything is allocated. ``error`` names the file and what was found."""
+    path = Path(path)
+    shape, fortran, dt, offset, size = _read_npy_header(path, what, error)
+    if dt.hasobject or dt.names is not None:
+        raise error(f"{path}: {what}: expected a numeric array, found {_dtype_name(dt)}")
+    if fortran and len(shape) > 1:
+        raise error(f"{path}: {what}: expected C order, found Fortran order")
+    _check_npy_size(path, shape, dt, offset, size, f"{what} {shape} {dt.name}", error)
+    return shape, dt
+
+
 def open_npy(path, dtype, shape):
     """Memory-map a ``.npy`` file after checking its header, never unpickling it.
 
@@ -393,32 +441,15 @@ def open_npy(path, dtype, shape):
     """
     path = Path(path)
     want = np.dtype(dtype)
-    try:
-        with open(path, "rb") as f:
-            version = np.lib.format.read_magic(f)
-            if version == (1, 0):
-                found_shape, fortran, dt = np.lib.format.read_array_header_1_0(f)
-            elif version in ((2, 0), (3, 0)):
-                found_shape, fortran, dt = np.lib.format.read_array_header_2_0(f)
-            else:
-                raise ValueError(f"unknown .npy format version {version}")
-            offset = f.tell()
-            size = os.fstat(f.fileno()).st_size
-    except OSError as e:
-        raise DatasetError(f"{path}: cannot read: {e.strerror or e}") from None
-    except (ValueError, SyntaxError, TypeError) as e:  # a bad magic string or header
-        raise DatasetError(f"{path}: not a .npy array file: {e}") from None
+    found_shape, fortran, dt, offset, size = _read_npy_header(path, "array", DatasetError)
     what = f"{want.name} ({want.str}), shape {tuple(shape)}, C order"
     if dt != want or dt.hasobject or dt.names is not None:
         raise DatasetError(f"{path}: dtype: expected {what}, found {_dtype_name(dt)}")
-    if tuple(found_shape) != tuple(shape):
-        raise DatasetError(f"{path}: shape: expected {what}, found {tuple(found_shape)}")
+    if found_shape != tuple(shape):
+        raise DatasetError(f"{path}: shape: expected {what}, found {found_shape}")
     if fortran and len(shape) > 1:
         raise DatasetError(f"{path}: expected {what}, found Fortran order")
-    n_bytes = offset + math.prod(shape) * dt.itemsize
-    if size != n_bytes:
-        state = "truncated" if size < n_bytes else "longer than its header says"
-        raise DatasetError(f"{path}: {state}: {size} bytes, expected {n_bytes} for {what}")
+    _check_npy_size(path, shape, dt, offset, size, what, DatasetError)
     try:
         return np.load(path, mmap_mode="r", allow_pickle=False)
     except (OSError, ValueError) as e:

@@ -348,3 +348,27 @@ def decompose_homography(G_px, camera, desired_points_px=None, normal_hint=(0.0,
         points_in_front=in_front,
         n_solutions=len(solutions),
     )
+
+
+def hartley_normalizer(points):
+    """Hartley normalisation: a similarity T with the points centred, mean distance sqrt 2."""
+    c = points.mean(axis=0)
+    d = np.mean(np.linalg.norm(points - c, axis=1))
+    s = np.sqrt(2.0) / max(d, 1e-12)
+    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+
+
+def homography_from_points(src, dst):
+    """Least-squares homography ``dst ~ H src`` (DLT on Hartley-normalised points), H[2,2]=1."""
+    Ts, Td = hartley_normalizer(src), hartley_normalizer(dst)
+    s = apply_homography(Ts, src)
+    d = apply_homography(Td, dst)
+    n = len(s)
+    A = np.zeros((2 * n, 9))
+    A[0::2, 0:2], A[0::2, 2] = s, 1.0
+    A[0::2, 6:8], A[0::2, 8] = -d[:, :1] * s, -d[:, 0]
+    A[1::2, 3:5], A[1::2, 5] = s, 1.0
+    A[1::2, 6:8], A[1::2, 8] = -d[:, 1:] * s, -d[:, 1]
+    h = np.linalg.eigh(A.T @ A)[1][:, 0].reshape(3, 3)  # the smallest right singular vector
+    H = np.linalg.inv(Td) @ h @ Ts
+    return H / H[2, 2]

@@ -14,6 +14,10 @@ import numpy as np
 
 TRACKING = "tracking"
 LOST = "lost"
+#: Statuses of played-back results only (a VOT file's special codes): the frame was not
+#: processed (skipped after a failure), or the tracker was initialised there again.
+SKIP = "skip"
+INIT = "init"
 
 
 @dataclass
@@ -28,7 +32,8 @@ class TrackStep:
     homography : ndarray, shape (3, 3), float64, or None
         Initialisation image -> current image, px, ``H[2, 2] = 1``.
     status : {"tracking", "lost"}
-        Whether the tracker believes it is on the target.
+        Whether the tracker believes it is on the target (imported results may also say
+        "skip" or "init": a frame their run did not track, or re-initialised on).
     iterations : int
         Iterations of the final refinement (0 if none).
     covariance : ndarray, shape (d, d), or None
@@ -56,13 +61,19 @@ class TrackStep:
 
 
 class Tracker(Protocol):
-    """What the replay runner drives (see the module docstring)."""
+    """What the replay runner drives: made by a factory for every (re-)initialisation (see
+    :mod:`vsreplay.replay.registry` and docs/trackers.md).
+
+    A tracker that holds resources (a process, a file) may have ``close()``: it is
+    called once the tracker is no longer used. One that reports a filter covariance
+    (capability ``covariance``) has ``shape_error(true_contour_px, step) -> (nees, dof)``.
+    """
 
     name: str
 
-    def init(self, image, contour_px, camera):
+    def init(self, image, contour_px):
         """Start on ``image`` (uint8 (H, W) gray or (H, W, 3) RGB) with the target's
-        contour ``contour_px`` (N, 2) px; ``camera`` is a PinholeCamera or None."""
+        contour ``contour_px`` (N, 2) float64 px."""
 
     def track(self, image):
         """Process the next image; returns a :class:`TrackStep`."""

@@ -252,7 +252,7 @@ class EccTracker:
     def _scales(self):
         return [0.5**k for k in reversed(range(self.levels))]
 
-    def init(self, image, contour_px, camera=None):
+    def init(self, image, contour_px):
         """Build the template pyramid from ``image`` (uint8 (H, W) or (H, W, 3)) and
         ``contour_px`` (N, 2) px; ``camera`` is unused. Raises ValueError when the eroded
         contour covers no pixel at full resolution, RuntimeError when OpenCV lacks
@@ -361,7 +361,7 @@ class FeatureTracker:
         self.max_area_ratio = max_area_ratio
         self.last_inliers = 0
 
-    def init(self, image, contour_px, camera=None):
+    def init(self, image, contour_px):
         """Detect the target's keypoints in ``image`` (uint8) inside ``contour_px`` (N, 2) px;
         ``camera`` is unused. With fewer than ``min_inliers`` (a textureless target) it
         starts anyway and reports "lost" at every step: nothing to match."""
@@ -481,7 +481,7 @@ class KltTracker:
         """Number of live points."""
         return len(self._pts)
 
-    def init(self, image, contour_px, camera=None):
+    def init(self, image, contour_px):
         """Detect corners in ``image`` (uint8) inside ``contour_px`` (N, 2) px; ``camera`` is
         unused. With fewer than ``min_points`` (a textureless target) it starts anyway:
         it reports "lost" until corners appear inside the contour (they are searched for

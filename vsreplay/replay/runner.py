@@ -18,7 +18,8 @@ import numpy as np
 
 from vsreplay.dataset.reader import release_pages
 from vsreplay.geometry.homography import normalize
-from vsreplay.replay.api import LOST
+from vsreplay.replay.api import INIT, LOST, SKIP
+from vsreplay.replay.deadline import TrackerTimeout, deadline
 from vsreplay.replay.metrics import alignment_error
 
 
@@ -50,15 +51,29 @@ def rotation_symmetric(dataset):
 RELEASE_EVERY = 32  # frames between drops of memory-mapped pages (peak: 32 frames of them)
 
 
-def run_tracker(make_tracker, dataset, protocol=None, progress=None, init_contour=None,
+def as_session(tracker, fps=25.0, camera=None):
+    """A :class:`~vsreplay.replay.registry.TrackerSession` of ``tracker``: a session as it
+    is, a registry entry's new session, or a zero-argument callable returning trackers
+    (capabilities: the defaults)."""
+    from vsreplay.replay.registry import TrackerEntry, TrackerSession
+
+    if isinstance(tracker, TrackerSession):
+        return tracker
+    if isinstance(tracker, TrackerEntry):
+        return tracker.session(fps, camera)
+    name = getattr(tracker, "name", None) or getattr(tracker, "__name__", "tracker")
+    return TrackerSession(TrackerEntry(str(name), tracker, origin="a callable"), fps, camera)
+
+
+def run_tracker(tracker, dataset, protocol=None, progress=None, init_contour=None,
                 contours_out=None):
-    """Replay ``dataset`` through a tracker made by ``make_tracker()``: the one run loop of
-    every scoring mode (datasets, image folders, imported results).
+    """Replay ``dataset`` through a tracker: the one run loop of every scoring mode
+    (datasets, image folders, imported results).
 
     Parameters
     ----------
-    make_tracker : callable
-        Returns a fresh tracker (see :mod:`vsreplay.replay.api`).
+    tracker : TrackerEntry, TrackerSession or callable
+        The tracker (see :func:`as_session`); a session is closed at the end.
     dataset : Dataset or ImageFolder
     protocol : Protocol
     progress : callable, optional
@@ -66,7 +81,7 @@ def run_tracker(make_tracker, dataset, protocol=None, progress=None, init_contou
     init_contour : ndarray, shape (N, 2), float, px, optional
         For a recording without truth: the first frame's contour. There is then no
         failure check and no re-initialisation; a tracker that cannot start (it raises in
-        ``init``) fails on frame 0 and the other frames are skipped.
+        ``init``) or runs out of time fails on that frame and the other frames are skipped.
     contours_out : ndarray, shape (T, N, 2), float64, optional
         Where to write the tracked contours (e.g. a memory-mapped file of the run folder,
         so that memory stays flat in the dataset's size); a new array by default.
@@ -75,7 +90,9 @@ def run_tracker(make_tracker, dataset, protocol=None, progress=None, init_contou
     -------
     rows : list of dict
         One per frame: frame, event (init / track / skip), status, failure, the
-        tracker's homography (init -> current), its reference frame, timings.
+        tracker's homography (init -> current), its reference frame, timings, and in
+        ``error_raised`` why a frame has no usable output (an exception, a time-out, a
+        contour of the wrong shape or not finite).
     contours : ndarray, shape (T, N, 2), float64
         The tracked contour per frame (NaN where none).
     """
@@ -86,85 +103,138 @@ def run_tracker(make_tracker, dataset, protocol=None, progress=None, init_contou
     else:
         uv = flags = None
         T, N = len(dataset), len(init_contour)
-    camera = getattr(dataset, "camera", None)
-    symmetric = rotation_symmetric(dataset)
     if contours_out is None:
         contours = np.full((T, N, 2), np.nan)
     else:
         contours = contours_out
         if contours.shape != (T, N, 2):
             raise ValueError(f"contours_out: expected shape {(T, N, 2)}, got {contours.shape}")
-    rows = []
-    tracker, init_frame, skip_until = None, None, -1
-    for frame in dataset.frames():
-        k = frame.index
-        if contours_out is not None:
-            contours[k] = np.nan
-        if k % RELEASE_EVERY == RELEASE_EVERY - 1:
-            release_pages(contours, *(() if uv is None else (uv, flags)))
+    session = as_session(tracker, getattr(dataset, "fps", 25.0), getattr(dataset, "camera",
+                                                                          None))
+    loop = _Loop(session, protocol, uv, flags, init_contour, contours, T,
+                 rotation_symmetric(dataset))
+    with session:
+        for frame in dataset.frames():
+            k = frame.index
+            if contours_out is not None:
+                contours[k] = np.nan
+            if k % RELEASE_EVERY == RELEASE_EVERY - 1:
+                release_pages(contours, *(() if uv is None else (uv, flags)))
+            loop.step(k, frame.image)
+            if progress is not None and loop.rows[-1]["event"] == "track":
+                progress(k + 1)
+    return loop.rows, contours
+
+
+class _Loop:
+    """The state of :func:`run_tracker` between frames."""
+
+    def __init__(self, session, protocol, uv, flags, init_contour, contours, T, symmetric):
+        self.session, self.protocol = session, protocol
+        self.uv, self.flags, self.init_contour = uv, flags, init_contour
+        self.contours, self.T, self.symmetric = contours, T, symmetric
+        self.caps = session.capabilities
+        self.timeout_s = session.timeout_s
+        self.rows, self.tracker, self.init_frame, self.skip_until = [], None, None, -1
+
+    def step(self, k, image):
         row = {"frame": k, "event": "track", "status": "", "failure": False, "init_frame": -1,
                "error_raised": ""}
-        if k <= skip_until:
+        self.rows.append(row)
+        if k <= self.skip_until:
             row["event"] = "skip"
-            rows.append(row)
-            continue
-        if tracker is None:
-            start = init_contour if uv is None else np.array(uv[k])
-            tracker = make_tracker()
-            t0 = time.perf_counter()
-            try:
-                tracker.init(frame.image, start, camera)
-            except Exception as e:  # a tracker that cannot start: a failure, not a crash
-                row.update(event="init", status=LOST, failure=True,
-                           error_raised=f"{type(e).__name__}: {e}"[:200])
-                # without truth there is no later contour to start from: the rest is skipped
-                tracker, skip_until = None, k + protocol.skip if uv is not None else T
-                rows.append(row)
-                continue
-            row.update(event="init", status="tracking", init_ms=1e3 * (time.perf_counter() - t0))
-            init_frame = k
-            contours[k] = start
-            row["init_frame"] = k
-            row["H"] = np.eye(3)
-            rows.append(row)
-            continue
-        row["init_frame"] = init_frame
+        elif self.tracker is None:
+            self._start(k, image, row)
+        else:
+            self._track(k, image, row)
+
+    def _discard(self, k):
+        """After a failure that needs a new tracker: skip, then start again (without truth:
+        there is no later contour to start from, the rest is skipped)."""
+        self.tracker = None
+        self.skip_until = k + self.protocol.skip if self.uv is not None else self.T
+
+    def _start(self, k, image, row):
+        start = self.init_contour if self.uv is None else np.array(self.uv[k])
+        row["event"] = "init"
+        t0 = time.perf_counter()
+        try:
+            self.tracker = self.session.new()
+            with deadline(self.timeout_s, "init"):
+                self.tracker.init(image, start)
+        except (Exception, TrackerTimeout) as e:  # cannot start: a failure, not a crash
+            row.update(status=LOST, failure=True, error_raised=_reason(e))
+            self._discard(k)
+            return
+        row.update(status="tracking", init_ms=1e3 * (time.perf_counter() - t0),
+                   init_frame=k, H=np.eye(3))
+        self.init_frame = k
+        self.contours[k] = start
+
+    def _track(self, k, image, row):
+        row["init_frame"] = self.init_frame
+        N = self.contours.shape[1]
         try:
             t0 = time.perf_counter()
-            step = tracker.track(frame.image)
-            row["step_ms"] = 1e3 * (time.perf_counter() - t0)
-        except Exception as e:  # a diverging tracker is a result, not a crash
+            with deadline(self.timeout_s, "track"):
+                step = self.tracker.track(image)
+            if self.caps.timed:
+                row["step_ms"] = 1e3 * (time.perf_counter() - t0)
+        except (Exception, TrackerTimeout) as e:  # a diverging tracker is a result
             step = None
-            row["error_raised"] = f"{type(e).__name__}: {e}"[:200]
+            row["error_raised"] = _reason(e)
+            if isinstance(e, TrackerTimeout) or getattr(e, "fatal", False):
+                self._discard(k)  # out of time, or its process is gone: a new one
+        if step is not None and step.status in (SKIP, INIT):  # played-back results' codes
+            row.update(event=step.status, status=step.status)
+            return
         contour = None if step is None else step.contour_px
         if step is not None:
-            row["status"] = step.status
-            row["iterations"] = step.iterations
-            row["nis"] = np.nan if step.nis is None else float(step.nis)
-            row["dof"] = 0 if step.dof is None else int(step.dof)
-            if step.constrained is not None:
-                row["constrained"] = int(step.constrained)
-            for name, ms in step.timings_ms.items():
-                row[f"t_{name}"] = float(ms)
-            if step.homography is not None:
-                row["H"] = np.asarray(step.homography, dtype=np.float64)
-            if uv is not None and step.covariance is not None and hasattr(tracker,
-                                                                          "shape_error"):
-                row["nees"], row["nees_dof"] = tracker.shape_error(uv[k], step)
-            if contour is not None and np.shape(contour) == (N, 2):
-                contours[k] = contour
+            self._record(k, row, step)
+            if np.shape(contour) == (N, 2):
+                self.contours[k] = contour
+            problem = _contour_problem(contour, N)
+            if problem is not None and step.status != LOST:
+                row["error_raised"] = problem
         else:
             row["status"] = LOST
-        if uv is not None:
-            err = visible_error(contour, uv[k], flags[k], symmetric)
-            if not np.isfinite(err) or err > protocol.fail_px:
+        if self.uv is not None:
+            err = visible_error(contour, self.uv[k], self.flags[k], self.symmetric)
+            if not np.isfinite(err) or err > self.protocol.fail_px:
                 row["failure"] = True
-                if protocol.reinit:
-                    tracker, skip_until = None, k + protocol.skip
-        rows.append(row)
-        if progress is not None:
-            progress(k + 1)
-    return rows, contours
+                if self.protocol.reinit:
+                    self.tracker, self.skip_until = None, k + self.protocol.skip
+
+    def _record(self, k, row, step):
+        row["status"] = step.status
+        row["iterations"] = step.iterations
+        row["nis"] = np.nan if step.nis is None else float(step.nis)
+        row["dof"] = 0 if step.dof is None else int(step.dof)
+        if step.constrained is not None:
+            row["constrained"] = int(step.constrained)
+        for name, ms in step.timings_ms.items():
+            row[f"t_{name}"] = float(ms)
+        if step.homography is not None:
+            row["H"] = np.asarray(step.homography, dtype=np.float64)
+        if self.uv is not None and step.covariance is not None and self.caps.covariance:
+            row["nees"], row["nees_dof"] = self.tracker.shape_error(self.uv[k], step)
+
+
+def _reason(e):
+    """One line (at most 200 characters) saying why a call gave nothing."""
+    return f"{type(e).__name__}: {e}".splitlines()[0][:200] if str(e) else type(e).__name__
+
+
+def _contour_problem(contour, n):
+    """Why ``contour`` is not a usable (n, 2) contour, or None."""
+    if contour is None:
+        return "no contour"
+    shape = np.shape(contour)
+    if shape != (n, 2):
+        return f"contour of shape {shape}, expected ({n}, 2)"
+    if not np.all(np.isfinite(contour)):
+        return "contour not finite (NaN or inf)"
+    return None
 
 
 def homography_to_truth(H_init2cur, G_ref2init, G_ref2cur):

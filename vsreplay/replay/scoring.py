@@ -30,7 +30,7 @@ from vsreplay.outputs import (
     replace_if,
     write_file_atomic,
 )
-from vsreplay.replay import metrics
+from vsreplay.replay import metrics, registry
 from vsreplay.replay.runner import (
     RELEASE_EVERY,
     Protocol,
@@ -40,13 +40,6 @@ from vsreplay.replay.runner import (
 )
 
 
-def tracker_names():
-    """Names accepted by :func:`make_tracker`."""
-    from vsreplay.replay.baselines import BASELINES
-
-    return ["seed", *sorted(BASELINES)]
-
-
 def kernels_cached():
     """Whether numba's cache holds the seed tracker's compiled kernels (the first run
     compiles them: about 10 s)."""
@@ -54,24 +47,19 @@ def kernels_cached():
     return all(any(cache.glob(f"{m}.*.nbi")) for m in ("edges", "kalman", "robust"))
 
 
-def make_tracker_factory(name, fps=25.0):
-    """A zero-argument factory of the tracker called ``name``; InputError if unknown."""
-    from vsreplay.replay.baselines import BASELINES, make_baseline
-    from vsreplay.replay.shape_tracker import ShapeTracker, ShapeTrackerConfig
-
-    if name == "seed":
-        cfg = ShapeTrackerConfig(fps=fps)
-        return lambda: ShapeTracker(cfg)
-    if name in BASELINES:
-        return lambda: make_baseline(name)
-    raise InputError(f"--tracker {name!r}: no such tracker; known: {', '.join(tracker_names())}")
+def _entry(tracker, trackers_file=None):
+    """The registry entry of ``tracker`` (an entry, or a name to resolve)."""
+    if isinstance(tracker, registry.TrackerEntry):
+        return tracker
+    return registry.resolve(tracker, trackers_file, check=False)
 
 
 def _G(row):
     return np.array([[row[f"H_{i}{j}"] for j in range(3)] for i in range(3)])
 
 
-def _corners(row):
+def true_corners(row):
+    """The four corners (4, 2) px of a truth row (or the reference's truth), or None."""
     if "corner0_u" not in row:
         return None
     return np.array([[row[f"corner{i}_u"], row[f"corner{i}_v"]] for i in range(4)])
@@ -138,10 +126,10 @@ def frame_table(ds, rows, contours):
             G_est = homography_to_truth(r["H"], _G(truth.iloc[r["init_frame"]]), _G(t))
             rec["homography_error_px"] = float(np.mean(np.linalg.norm(
                 apply_homography(G_est, ref_uv) - uv[k], axis=1)))
-            ref_corners = _corners(ds.manifest["reference"]["truth"])
+            ref_corners = true_corners(ds.manifest["reference"]["truth"])
             if ref_corners is not None:
                 rec["corner_rms_px"], rec["corner_mean_px"] = metrics.corner_errors(
-                    apply_homography(G_est, ref_corners), _corners(t))
+                    apply_homography(G_est, ref_corners), true_corners(t))
             if feats is not None and rec["scored"]:
                 _feature_errors(rec, feats, c, uv[k], G_est, _G(t))
         out.append(rec)
@@ -242,15 +230,16 @@ def stage_timing(df):
 
 
 
-def score_dataset(ds, tracker_name, out_dir, protocol=None, progress=None, factory=None,
-                  config=None, *, replace=False, inputs=(), before_commit=None):
+def score_dataset(ds, tracker, out_dir, protocol=None, progress=None, *, replace=False,
+                  inputs=(), before_commit=None, trackers_file=None):
     """Run and score one tracker on one dataset; writes the run folder atomically.
 
-    ``factory`` and ``config`` stand in for a named tracker (imported results).
-    ``replace`` allows an existing run folder at ``out_dir`` to be replaced (only a
-    vsreplay run folder, once the new one is complete); ``inputs`` are files read besides
-    the dataset (never written into); ``before_commit(folder)`` is called with the
-    complete partial folder before it is moved into place (e.g. to add a recording).
+    ``tracker`` is a registry entry or a tracker name (:func:`registry.resolve`; a
+    ``trax:`` name is looked up in ``trackers_file``). ``replace`` allows an existing run
+    folder at ``out_dir`` to be replaced (only a vsreplay run folder, once the new one is
+    complete); ``inputs`` are files read besides the dataset (never written into);
+    ``before_commit(folder)`` is called with the complete partial folder before it is
+    moved into place (e.g. to add a recording).
 
     Returns
     -------
@@ -258,26 +247,33 @@ def score_dataset(ds, tracker_name, out_dir, protocol=None, progress=None, facto
         The content of ``run.json``.
     """
     protocol = protocol or Protocol()
-    factory = factory or make_tracker_factory(tracker_name, fps=ds.fps)
+    entry = _entry(tracker, trackers_file)
+    session = entry.session(ds.fps, ds.camera)
     with _run_folder(Path(out_dir), replace, [ds.path, *inputs]) as out:
         contours = np.lib.format.open_memmap(out.tmp / "contours.npy", "w+", np.float64,
                                              (ds.n_frames, ds.n_samples, 2))
-        rows, contours = run_tracker(factory, ds, protocol, progress, contours_out=contours)
+        rows, contours = run_tracker(session, ds, protocol, progress, contours_out=contours)
         df = frame_table(ds, rows, contours)
-        run = _dataset_run(ds, df, tracker_name, config, factory, protocol)
+        run = _dataset_run(ds, df, tracker_document(entry, session), protocol)
         contours.flush()
         del contours
         _finish_run(out, run, df, before_commit)
     return run
 
 
-def _dataset_run(ds, df, tracker_name, config, factory, protocol):
+def tracker_document(entry, session):
+    """The ``tracker`` part of run.json: name, where it came from, what it reports, and its
+    configuration (that of the first tracker the session made)."""
+    return {"name": entry.spec, "origin": entry.origin,
+            "capabilities": entry.capabilities.summary(), "config": session.config()}
+
+
+def _dataset_run(ds, df, tracker_doc, protocol):
     summary = summarize(df, ds.fps)
     run = {
         "metric_spec_version": metrics.METRIC_SPEC_VERSION,
         "vsreplay_version": vsreplay.__version__,
-        "tracker": {"name": tracker_name,
-                    "config": config if config is not None else _tracker_config(factory)},
+        "tracker": tracker_doc,
         "dataset": {"path": str(Path(ds.path).resolve()), "scenario": ds.manifest["scenario"],
                     "seed": ds.manifest["seed"], "frames": ds.n_frames, "fps": ds.fps,
                     "manifest_sha256": sha256_file(Path(ds.path) / "manifest.json")},
@@ -292,16 +288,6 @@ def _dataset_run(ds, df, tracker_name, config, factory, protocol):
         "stage_timing_ms": stage_timing(df),
     }
     return run
-
-
-def _tracker_config(factory):
-    t = factory()
-    cfg = getattr(t, "cfg", None)
-    if cfg is not None and hasattr(cfg, "__dataclass_fields__"):
-        from dataclasses import asdict
-
-        return asdict(cfg)
-    return {k: v for k, v in vars(t).items() if isinstance(v, int | float | str | bool)}
 
 
 def is_run_folder(path):
@@ -542,14 +528,16 @@ def check_scorable(ds):
                          f"ibvs)")
 
 
-def score_images(folder, init_contour, tracker_name, out_dir, fps=25.0, *, replace=False,
-                 inputs=()):
+def score_images(folder, init_contour, tracker, out_dir, fps=25.0, *, replace=False,
+                 inputs=(), trackers_file=None):
     """Run a tracker over a plain image folder (a real recording) through the one run loop
     (:func:`~vsreplay.replay.runner.run_tracker`, no failure check or re-initialisation
     without truth): timings, status, the tracked contour and, where a corner file gives
-    them, corner errors. Returns run.json."""
-    factory = make_tracker_factory(tracker_name, fps=fps)
-    rows, contours = run_tracker(factory, folder, Protocol(skip=0, reinit=False),
+    them, corner errors. ``tracker``: a registry entry or a tracker name. Returns
+    run.json."""
+    entry = _entry(tracker, trackers_file)
+    session = entry.session(fps, None)
+    rows, contours = run_tracker(session, folder, Protocol(skip=0, reinit=False),
                                  init_contour=np.asarray(init_contour, dtype=np.float64))
     corners0 = folder.corners[0] if folder.corners is not None else None
     out = []
@@ -564,7 +552,7 @@ def score_images(folder, init_contour, tracker_name, out_dir, fps=25.0, *, repla
     summary = summarize(df, fps, has_truth=folder.corners is not None)
     run = {"metric_spec_version": metrics.METRIC_SPEC_VERSION,
            "vsreplay_version": vsreplay.__version__,
-           "tracker": {"name": tracker_name, "config": _tracker_config(factory)},
+           "tracker": tracker_document(entry, session),
            "dataset": {"path": str(Path(folder.path).resolve()), "scenario": Path(
                folder.path).resolve().name, "seed": None, "frames": len(folder), "fps": fps,
                "kind": "image folder"},
@@ -592,16 +580,12 @@ def lost_summary(df):
             "median_step_ms": float(steps.median()) if len(steps) else None}
 
 
-def score_external(ds, results_path, name, out_dir, *, replace=False):
+def score_external(ds, results_path, name, out_dir, *, replace=False, fmt="auto"):
     """Score an external tracker's per-frame results file (see
-    :mod:`vsreplay.replay.external`) on a dataset, without re-initialisation."""
-    from vsreplay.replay.external import ExternalResults
+    :mod:`vsreplay.replay.external`; ``fmt`` one of its FORMATS) on a dataset, without
+    re-initialisation."""
+    from vsreplay.replay.external import results_entry
 
-    corners0 = _corners(ds.truth().iloc[0].to_dict())
-    ExternalResults(results_path, ds.n_frames, corners0, name)  # bad files fail here
-    config = {"results_file": str(Path(results_path).resolve()),
-              "sha256": sha256_file(results_path)}
-    return score_dataset(ds, name, out_dir, Protocol(skip=0, reinit=False),
-                         factory=lambda: ExternalResults(results_path, ds.n_frames, corners0,
-                                                         name), config=config,
+    entry = results_entry(results_path, ds, name, fmt)  # bad files fail here
+    return score_dataset(ds, entry, out_dir, Protocol(skip=0, reinit=False),
                          replace=replace, inputs=[results_path])

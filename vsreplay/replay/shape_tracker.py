@@ -62,7 +62,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from vsreplay.geometry.homography import apply_homography
+from vsreplay.geometry.homography import (
+    apply_homography,
+    hartley_normalizer,
+    homography_from_points,
+)
 from vsreplay.geometry.polygon import resample_closed
 from vsreplay.replay import bspline, colour, kalman, robust
 from vsreplay.replay.api import LOST, TRACKING, TrackStep, to_gray
@@ -206,28 +210,21 @@ def _inv2(A):
     return np.array([[A[1, 1], -A[0, 1]], [-A[1, 0], A[0, 0]]]) / det
 
 
-def _normalizer(points):
-    """Hartley normalisation: a similarity T with the points centred, mean distance sqrt 2."""
-    c = points.mean(axis=0)
-    d = np.mean(np.linalg.norm(points - c, axis=1))
-    s = np.sqrt(2.0) / max(d, 1e-12)
-    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+def seed_tracker(fps=25.0, **options):
+    """The seed tracker at the sequence's frame rate ``fps`` (Hz), with any
+    :class:`ShapeTrackerConfig` field given as an option (``seed?edge_threshold=8``)."""
+    import difflib
+
+    names = {f.name for f in dataclasses.fields(ShapeTrackerConfig)} - {"fps"}
+    unknown = sorted(set(options) - names)
+    if unknown:
+        close = difflib.get_close_matches(unknown[0], sorted(names), n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else ""
+        raise TypeError(f"no setting {unknown[0]!r} (a ShapeTrackerConfig field){hint}")
+    return ShapeTracker(ShapeTrackerConfig(fps=fps, **options))
 
 
-def homography_from_points(src, dst):
-    """Least-squares homography ``dst ~ H src`` (DLT on Hartley-normalised points), H[2,2]=1."""
-    Ts, Td = _normalizer(src), _normalizer(dst)
-    s = apply_homography(Ts, src)
-    d = apply_homography(Td, dst)
-    n = len(s)
-    A = np.zeros((2 * n, 9))
-    A[0::2, 0:2], A[0::2, 2] = s, 1.0
-    A[0::2, 6:8], A[0::2, 8] = -d[:, :1] * s, -d[:, 0]
-    A[1::2, 3:5], A[1::2, 5] = s, 1.0
-    A[1::2, 6:8], A[1::2, 8] = -d[:, 1:] * s, -d[:, 1]
-    h = np.linalg.eigh(A.T @ A)[1][:, 0].reshape(3, 3)  # the smallest right singular vector
-    H = np.linalg.inv(Td) @ h @ Ts
-    return H / H[2, 2]
+seed_tracker.capabilities = {"covariance": True, "homography": True}
 
 
 class ShapeTracker:
@@ -256,7 +253,7 @@ class ShapeTracker:
 
     # ------------------------------------------------------------------ set-up
 
-    def init(self, image, contour_px, camera=None):
+    def init(self, image, contour_px):
         """Start on ``image`` with the target contour ``contour_px`` (N, 2) px."""
         contour = np.asarray(contour_px, dtype=np.float64)
         if contour.ndim != 2 or contour.shape[1] != 2 or len(contour) < 4:
@@ -279,7 +276,7 @@ class ShapeTracker:
         self._tangent_op = self.spline.dB @ np.linalg.pinv(self.spline.B)
         self.J = bspline.point_jacobian(self.centred)  # (M, 2, 6)
         # Hartley normalisation of the template, for the matching (ERRATA 2)
-        self._Ts = _normalizer(self.template)
+        self._Ts = hartley_normalizer(self.template)
         self._Ts_inv = np.linalg.inv(self._Ts)
         self._ps = apply_homography(self._Ts, self.template)
         self._affine_fit_op = np.linalg.pinv(np.column_stack([self.centred,
@@ -727,7 +724,7 @@ class ShapeTracker:
         where within ``match_half_length_px``."""
         c = self.cfg
         pts = apply_homography(H0, self.template)
-        Td = _normalizer(pts)
+        Td = hartley_normalizer(pts)
         Td_inv = np.linalg.inv(Td)
         Hn = Td @ H0 @ self._Ts_inv
         Hn = Hn / Hn[2, 2]

@@ -64,22 +64,34 @@ MISSING = "—"
 # Cyan is late: next to the green truth it is the hardest to tell apart.
 _PALETTE = ("#1f77b4", "#ff7f0e", "#9467bd", "#e377c2", "#8c564b", "#bcbd22",
             "#17becf", "#7f7f7f", "#393b79", "#ad494a", "#637939", "#7b4173")
+def _builtin_colors():
+    """Each built-in contour tracker's own colour (the registry's order)."""
+    from vsreplay.replay.registry import BUILTINS
+
+    names = [n for n, e in BUILTINS.items() if e.capabilities.output != "points"]
+    return dict(zip(names, _PALETTE, strict=False))
+
+
 #: Each built-in tracker has its own colour in every report (a label "seed [folder]" takes
-#: its tracker's); other names take the remaining colours in order of appearance.
-TRACKER_COLORS = {"seed": _PALETTE[0], "ecc": _PALETTE[1], "orb": _PALETTE[2],
-                  "sift": _PALETTE[3], "klt": _PALETTE[4]}
+#: its tracker's).
+TRACKER_COLORS = _builtin_colors()
 
 
 def tracker_colors(labels):
-    """Colour of each tracker label: fixed for the built-in trackers, the rest of the
-    palette in order for other names (distinct while there are colours left)."""
-    out, spare = {}, [c for c in _PALETTE if c not in TRACKER_COLORS.values()]
-    taken = set()
+    """Colour of each tracker label, the same for a name in every report: fixed for the
+    built-in trackers; any other name takes the spare colour its name's hash picks (the
+    next free one where two names of one report pick the same)."""
+    import hashlib
+
+    spare = [c for c in _PALETTE if c not in TRACKER_COLORS.values()]
+    out, taken = {}, set()
     for lab in labels:
         base = lab.split(" [", 1)[0]
         c = TRACKER_COLORS.get(base)
         if c is None or c in taken:
-            c = next((x for x in spare if x not in taken), _PALETTE[len(taken) % len(_PALETTE)])
+            start = int(hashlib.sha256(base.encode()).hexdigest(), 16) % len(spare)
+            ring = spare[start:] + spare[:start]
+            c = next((x for x in ring if x not in taken), ring[0])
         out[lab] = c
         taken.add(c)
     return out

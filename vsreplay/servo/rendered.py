@@ -6,12 +6,13 @@ scene (:class:`~vsreplay.synth.session.RenderSession`: clutter, shadows, occlude
 noise, motion blur from the camera's screw), and measures it:
 
 - a **planar contour target** (book, leaf, card): the tracker (``seed`` by default, or any
-  registered tracker) is initialised on the first view with the true contour and tracks
+  tracker of :mod:`vsreplay.replay.registry`: built in, a plug-in, a TraX process) is
+  initialised on the first view with the true contour and tracks
   the following views; the features come from its output: the contour (moments) and the
   homography desired -> current, ``G = H_track G_0`` with ``H_track`` the tracker's
   (first view -> current) and ``G_0`` the true homography desired -> first view (the
   tracker starts from the true contour, so its start is exact);
-- a **point target** (dots): the dot tracker of :mod:`vsreplay.servo.dots` finds each
+- a **point target** (dots): the dot tracker of :mod:`vsreplay.replay.dots` finds each
   dot's centroid near its last position (both images of a stereo rig); the pose comes
   from PnP and the 3-D points from the pose or by stereo triangulation
   (:func:`vsreplay.servo.measure.estimate`).
@@ -35,7 +36,8 @@ import numpy as np
 from vsreplay.errors import InputError, SpecError
 from vsreplay.geometry import se3
 from vsreplay.geometry.homography import normalize
-from vsreplay.servo import dots as dot_tracking
+from vsreplay.replay import registry
+from vsreplay.replay.deadline import TrackerTimeout, deadline
 from vsreplay.servo import measure
 from vsreplay.servo.scene import contour_step
 
@@ -45,29 +47,36 @@ INFO_UNITS = {"tracking_error_px": "px", "tracker_lost": "bool", "occluded_fract
 
 
 def parse_rendered(source):
-    """The tracker name of a ``rendered`` or ``rendered:TRACKER`` source string."""
-    name = source.split(":", 1)[1] if ":" in source else "seed"
+    """The tracker name of a ``rendered:TRACKER`` source string; None for a bare
+    ``rendered`` (the default tracker of the target: :data:`registry.DEFAULT_FOR`)."""
+    if ":" not in source:
+        return None
+    name = source.split(":", 1)[1]
     if not name:
         raise InputError(f"source {source!r}: expected rendered or rendered:TRACKER")
     return name
 
 
-def check_tracker(name, scene):
-    """InputError when tracker ``name`` does not exist or cannot follow the scene's target."""
-    from vsreplay.replay.scoring import tracker_names
+def tracker_entry(name, scene, trackers_file=None):
+    """The registry entry of ``name`` (None: the target's default tracker); InputError when
+    it does not exist or cannot follow the scene's target (a contour tracker on dots, the
+    dot tracker on an outline)."""
+    kind = "points" if scene.has_points and not scene.planar else "contour"
+    entry = registry.resolve(name or registry.DEFAULT_FOR[kind], trackers_file,
+                             where=f"source rendered:{name or ''}".rstrip(":"))
+    follows_points = entry.capabilities.output == "points"
+    if kind == "points" and not follows_points:
+        raise InputError(f"source rendered:{name}: the target '{scene.kind}' is a set of "
+                         f"dots, which a contour tracker cannot follow; use rendered:dots "
+                         f"(or a tracker of output 'points')")
+    if kind == "contour" and follows_points:
+        raise InputError(f"source rendered:{name}: the target '{scene.kind}' has no dots; "
+                         f"give a contour tracker ({', '.join(_contour_trackers())})")
+    return entry
 
-    if scene.has_points and not scene.planar:
-        if name not in ("seed", "dots"):
-            raise InputError(f"source rendered:{name}: the target '{scene.kind}' is a set of "
-                             f"dots, which a contour tracker cannot follow; use "
-                             f"rendered:dots (the dot tracker)")
-        return
-    if name == "dots":
-        raise InputError(f"source rendered:dots: the target '{scene.kind}' has no dots; give "
-                         f"a contour tracker ({', '.join(tracker_names())})")
-    if name not in tracker_names():
-        raise InputError(f"source rendered:{name}: no such tracker; known: "
-                         f"{', '.join(tracker_names())} (and dots for point targets)")
+
+def _contour_trackers():
+    return [n for n, e in registry.BUILTINS.items() if e.capabilities.output != "points"]
 
 
 def _truth_value(plan, name):
@@ -98,20 +107,25 @@ class RenderedSource:
     scene : ServoScene
     synth_spec : ScenarioSpec
         The scenario whose scene is rendered (target, clutter, lights, occluders, camera).
-    tracker : str
-        ``seed``, a baseline's name, or ``dots`` (point targets).
+    tracker : str or None
+        A tracker's name (:mod:`vsreplay.replay.registry`); None: the target's default
+        (``seed``, ``dots`` for point targets).
     dt_s : float
         Control period: the frame interval of the rendered sequence, s.
     base_dir : Path, optional
         Folder of the synth spec.
     sink : callable, optional
         ``sink(plan, images)`` receives every rendered step (the run's dataset writer).
+    trackers_file : path, optional
+        Where ``trax:`` trackers are defined.
     """
 
-    def __init__(self, scene, synth_spec, tracker, dt_s, base_dir=None, sink=None):
-        check_tracker(tracker, scene)
-        self.scene, self.spec, self.tracker_name = scene, synth_spec, tracker
-        self.name = f"rendered:{tracker}"
+    def __init__(self, scene, synth_spec, tracker, dt_s, base_dir=None, sink=None,
+                 trackers_file=None):
+        self.entry = tracker_entry(tracker, scene, trackers_file)
+        self.scene, self.spec = scene, synth_spec
+        self.name = f"rendered:{self.entry.spec}"
+        self._session = None
         self.dt_s, self.base_dir, self.sink = dt_s, base_dir, sink
         self.drain = None  # called before each render: wait for the sink's writes
         self.session = None
@@ -130,9 +144,13 @@ class RenderedSource:
         if self.session is None:
             self.session = RenderSession(self.spec, self.base_dir)
             self.session.desired = np.array(self.scene.desired_cam2world)
+            self._session = self.entry.session(1.0 / self.dt_s, self.session.camera)
         return self.session
 
     def close(self):
+        if self._session is not None:
+            self._session.close()  # a tracker process ends with the run
+            self._session = None
         if hasattr(self, "_pool"):
             if self._noise is not None:
                 self._noise[1].cancel()
@@ -239,26 +257,33 @@ class RenderedSource:
 
     def _track_contour(self, k, plan, image):
         from vsreplay.replay.api import LOST
-        from vsreplay.replay.scoring import make_tracker_factory
 
+        timeout = self.entry.timeout_s
         if k == 0 or self._tracker is None:
             truth = plan.truth
-            self._tracker = make_tracker_factory(self.tracker_name, fps=1.0 / self.dt_s)()
             self._G0 = np.array([[truth.row[f"H_{i}{j}"] for j in range(3)] for i in range(3)])
             try:
-                self._tracker.init(image, truth.contour_uv, self.session.camera)
-            except Exception:  # a tracker that cannot start is lost from the start
+                self._tracker = self._session.new()
+                with deadline(timeout, "init"):
+                    self._tracker.init(image, truth.contour_uv)
+            except (Exception, TrackerTimeout):  # a tracker that cannot start is lost
+                self._tracker = None
                 return self._lost(np.inf)
             contour, H = truth.contour_uv, np.eye(3)
+            self._n_samples = len(contour)
         else:
             try:
-                out = self._tracker.track(image)
-            except Exception:  # a tracker that raises is lost, never a crash of the run
-                return self._lost(np.inf)
-            if out.status == LOST or out.contour_px is None:
-                seen = None if out.contour_px is None else np.array(out.contour_px)
+                with deadline(timeout, "track"):
+                    out = self._tracker.track(image)
+            except (Exception, TrackerTimeout):  # a tracker that raises is lost, never a
+                return self._lost(np.inf)  # crash of the run
+            contour = out.contour_px
+            if np.shape(contour) != (self._n_samples, 2) or not np.all(np.isfinite(contour)):
+                contour = None  # a contour of another shape, or NaN: nothing measured
+            if out.status == LOST or contour is None:
+                seen = None if contour is None else np.array(contour)
                 return self._lost(partial(_tracking_error, seen, plan, self._symmetric()))
-            contour, H = out.contour_px, out.homography
+            H = out.homography
         self._last_contour = np.array(contour, dtype=np.float64)
         # the error against the truth is a record, not a measurement: evaluated after the
         # loop (see run_servo), off the step's critical path
@@ -284,7 +309,8 @@ class RenderedSource:
             if self.scene.stereo is not None:
                 right = np.array([[row[f"point{i}_u_r"], row[f"point{i}_v_r"]]
                                   for i in range(n)])
-            self._tracker = dot_tracking.DotTracker(self.scene.camera, truth_px, right)
+            self._tracker = self._session.new()
+            self._tracker.init(truth_px, right)
             self._pose = None
         left, right = self._tracker.track(images)
         self._last_contour = np.array(left, dtype=np.float64)

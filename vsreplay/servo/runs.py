@@ -32,7 +32,8 @@ SOURCES = {"truth": "exact features from the twin's pose",
                          "from them (PnP, triangulation, homography); see the noise models",
            "rendered[:TRACKER]": "each step rendered from the twin's pose (the synth scene: "
                                  "clutter, shadows, occluders, noise) and measured by a "
-                                 "tracker (default seed; dots for point targets); the "
+                                 "tracker (any of 'vsreplay trackers', a plug-in or "
+                                 "trax:NAME; default seed, dots for point targets); the "
                                  "frames are saved as a dataset in the run folder",
            "replay:RUN_DIR": "the errors of a replay run (a score run folder of a tracker "
                              "on a dataset of the same target): an error model fitted to "
@@ -49,7 +50,7 @@ def replay_run_dir(source):
     return Path(path)
 
 
-def make_source(spec, scene, synth=None, synth_dir=None):
+def make_source(spec, scene, synth=None, synth_dir=None, base_dir=None):
     """The feature source a spec names; InputError if unknown.
 
     Parameters
@@ -60,14 +61,15 @@ def make_source(spec, scene, synth=None, synth_dir=None):
         The synth scenario (needed by ``rendered``).
     synth_dir : Path, optional
         Its folder.
+    base_dir : Path, optional
+        The servo spec's folder (its ``trackers_file`` is relative to it).
     """
     if spec.source == "rendered" or spec.source.startswith("rendered:"):
         from vsreplay.servo.rendered import RenderedSource, parse_rendered
 
-        tracker = parse_rendered(spec.source)
-        if tracker == "seed" and scene.has_points and not scene.planar:
-            tracker = "dots"
-        return RenderedSource(scene, synth, tracker, spec.control.dt_s, synth_dir)
+        return RenderedSource(scene, synth, parse_rendered(spec.source), spec.control.dt_s,
+                              synth_dir,
+                              trackers_file=servo_spec.trackers_file(spec, base_dir))
     if spec.source == "truth":
         return twin.TruthSource(scene)
     if spec.source.startswith("replay:"):
@@ -123,7 +125,7 @@ def prepare(spec, base_dir):
     law = laws.get_law(spec.law)
     laws.check_fits(law, scene)
     source = make_source(spec, scene, synth, None if synth_path is None else
-                         Path(synth_path).parent)
+                         Path(synth_path).parent, base_dir)
     robot = make_robot(spec)
     state = initial
     if robot is not None:

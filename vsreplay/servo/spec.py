@@ -65,10 +65,15 @@ class ServoSpec(_Model):
     desired: Pose | None = None
     control: Control = Control()
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+    trackers_file: str | None = None
 
     def resolved(self):
-        """Every field, defaults filled in, as JSON-ready data."""
-        return self.model_dump(mode="json")
+        """Every field, defaults filled in, as JSON-ready data (``trackers_file`` only where
+        it is given)."""
+        data = self.model_dump(mode="json")
+        if data["trackers_file"] is None:
+            del data["trackers_file"]
+        return data
 
 
 def parse_servo_spec(data, source="<servo spec>"):
@@ -134,6 +139,15 @@ def synth_scenario(spec, base_dir):
     if (p.suffix == ".toml" or os.sep in name) and not p.is_absolute():
         name = str(Path(base_dir) / p)
     return load_scenario(name, list(spec.scenario_set))
+
+
+def trackers_file(spec, base_dir):
+    """The trackers file of a spec (``trax:`` trackers of a rendered source), relative to
+    the spec's folder ``base_dir``; None when the spec names none."""
+    if spec.trackers_file is None:
+        return None
+    p = Path(spec.trackers_file)
+    return p if p.is_absolute() or base_dir is None else Path(base_dir) / p
 
 
 def pose_matrix(pose):

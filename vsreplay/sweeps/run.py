@@ -54,13 +54,12 @@ def plan_sweep(spec, base_dir):
     SpecError, InputError
         An axis path or value the spec does not accept, an empty plan, an unknown tracker.
     """
-    from vsreplay.replay.scoring import make_tracker_factory
     from vsreplay.servo.runs import prepare
     from vsreplay.servo.spec import parse_servo_spec
-    from vsreplay.sweeps.spec import servo_spec_data
+    from vsreplay.sweeps.spec import servo_spec_data, trackers_file
 
-    for t in spec.trackers:
-        make_tracker_factory(t)
+    tfile = trackers_file(spec, base_dir)
+    trackers = units.tracker_plan(spec.trackers, tfile)
     info = units.versions()
     jobs = []
     for labels, values, seed in combinations(spec):
@@ -70,19 +69,22 @@ def plan_sweep(spec, base_dir):
         rkey = units.render_key({"spec": data, "files": files} if files else data, info)
         servo = []
         for law in spec.laws:
-            sdata = servo_spec_data(spec, path, values, seed, law)
+            sdata = servo_spec_data(spec, path, values, seed, law, tfile)
             sspec = parse_servo_spec(sdata, f"sweep '{spec.name}', law {law}")
             prepare(sspec, path.parent)  # a law that does not fit, a robot out of reach
             # the key holds what the servo spec only names: the sequence's scenario content
             # and, for a replay: source, the replay run's content
             inputs = {"servo": sspec.resolved(), "synth": data, "files": files,
-                      "replay": _replay_inputs(sspec.source)}
+                      "replay": _replay_inputs(sspec.source),
+                      **units.source_tracker_inputs(sspec.source, tfile)}
             servo.append({"law": law, "spec": sspec.resolved(),
                           "key": units.unit_key("servo", inputs, info)})
         jobs.append({"spec": data, "base_dir": str(path.parent), "render_key": rkey,
-                     "score_keys": {t: units.score_key(rkey, t, spec.fail_px, info)
+                     "score_keys": {t: units.score_key(rkey, trackers[t]["key"],
+                                                       spec.fail_px, info)
                                     for t in spec.trackers},
-                     "trackers": list(spec.trackers), "labels": labels, "seed": int(seed),
+                     "trackers": list(spec.trackers), "tracker_plan": trackers,
+                     "labels": labels, "seed": int(seed),
                      "fail_px": spec.fail_px, "frames": synth.frames, "servo": servo,
                      "pixels": synth.camera.width * synth.camera.height})
     keys = [j["render_key"] for j in jobs]
@@ -120,7 +122,8 @@ def estimate(jobs):
     frames = sum(j["frames"] for j in rendered)
     render_s = sum(j["frames"] * (RENDER_MS_FIXED + j["pixels"] / 1e6 * RENDER_MS_PER_MPIX)
                    for j in rendered) / 1e3
-    track_s = sum(j["frames"] * TRACK_MS.get(t, 10.0) for j in jobs for t in j["trackers"]) / 1e3
+    track_s = sum(j["frames"] * TRACK_MS.get(t, 10.0) for j in jobs
+                  for t in j["trackers"]) / 1e3
     return {"sequences": len(jobs), "render_units": len(jobs) if jobs[0]["trackers"] else 0,
             "score_units": sum(len(j["trackers"]) for j in jobs),
             "servo_units": sum(len(j["servo"]) for j in jobs), "frames": frames,

@@ -6,7 +6,8 @@
     scenario = "occlusion-sweep"          # a synth catalogue name or a SPEC.toml beside this
     set = ["frames=40"]                   # overrides of every sequence
     seeds = [1, 2, 3]
-    trackers = ["seed", "ecc", "klt"]
+    trackers = ["seed", "ecc", "klt"]     # any tracker name: a plug-in, trax:NAME
+    trackers_file = "trackers.toml"       # where trax: trackers are defined (optional)
     laws = ["hybrid", "2half-d"]          # servo trials on every sequence (optional)
     servo = { source = "truth" }          # their source, robot and --set overrides
 
@@ -127,6 +128,7 @@ class SweepSpec(_Model):
     servo: ServoPart = ServoPart()
     subset: tuple[dict[str, float | str], ...] | None = None
     fail_px: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 10.0
+    trackers_file: str | None = None
 
     @model_validator(mode="after")
     def _names(self):
@@ -142,8 +144,21 @@ class SweepSpec(_Model):
         return self
 
     def resolved(self):
-        """Every field, defaults filled in, as JSON-ready data."""
-        return self.model_dump(mode="json")
+        """Every field, defaults filled in, as JSON-ready data (``trackers_file`` only where
+        it is given)."""
+        data = self.model_dump(mode="json")
+        if data["trackers_file"] is None:
+            del data["trackers_file"]
+        return data
+
+
+def trackers_file(spec, base_dir):
+    """The sweep's trackers file (its ``trax:`` trackers), relative to the spec's folder;
+    None when it names none."""
+    if spec.trackers_file is None:
+        return None
+    p = Path(spec.trackers_file)
+    return (p if p.is_absolute() else Path(base_dir) / p).resolve()
 
 
 def parse_sweep_spec(data, source="<sweep spec>"):
@@ -235,8 +250,9 @@ def toml_value(value):
     return json.dumps(value)
 
 
-def servo_spec_data(spec, scenario_path, values, seed, law):
-    """The servo spec (as data) of one combination's trial of ``law``."""
+def servo_spec_data(spec, scenario_path, values, seed, law, tracker_file=None):
+    """The servo spec (as data) of one combination's trial of ``law`` (a rendered source's
+    ``trax:`` tracker defined in ``tracker_file``, an absolute path)."""
     from vsreplay.synth.spec import apply_overrides, parse_override
 
     data = {"name": f"{spec.name}-{law}", "scenario": str(scenario_path),
@@ -244,4 +260,6 @@ def servo_spec_data(spec, scenario_path, values, seed, law):
                              f"seed={int(seed)}"],
             "law": law, "source": spec.servo.source, "robot": spec.servo.robot,
             "seed": int(seed)}
+    if tracker_file is not None and spec.servo.source.startswith("rendered"):
+        data["trackers_file"] = str(tracker_file)
     return apply_overrides(data, [parse_override(o) for o in spec.servo.set])

@@ -65,6 +65,52 @@ def score_key(render, tracker, fail_px, version_info):
                     version_info)
 
 
+def _tracker_key(entry):
+    """What a score unit's key holds of its tracker: the name of a built-in without
+    options (as keys always were), else its spec and identity."""
+    if entry.origin == "built-in" and not entry.options:
+        return entry.name
+    return entry.keyed()
+
+
+def tracker_plan(names, trackers_file=None):
+    """Each tracker of a sweep resolved now (a bad name fails before any work), as data a
+    worker anywhere rebuilds it from: ``{name: {"spec", "key", "trax", "app_dir"}}`` (a
+    TraX tracker's definition travels in ``trax``; ``app_dir``: where ``module:Factory``
+    is imported from)."""
+    from vsreplay.replay import registry
+
+    out = {}
+    for name in names:
+        entry = registry.resolve(name, trackers_file)
+        out[name] = {"spec": entry.spec, "key": _tracker_key(entry),
+                     "trax": entry.config if entry.name.startswith("trax:") else None,
+                     "app_dir": str(Path.cwd())}
+    return out
+
+
+def source_tracker_inputs(source, trackers_file=None):
+    """What a servo unit's key holds of a rendered source's tracker beyond its name (a
+    plug-in's module hash, a TraX tracker's definition); {} for the other sources and the
+    built-in trackers."""
+    if not source.startswith("rendered:"):
+        return {}
+    from vsreplay.replay import registry
+
+    entry = registry.resolve(source.split(":", 1)[1], trackers_file, check=False)
+    key = _tracker_key(entry)
+    return {} if isinstance(key, str) else {"tracker": {**key, "config": entry.config}}
+
+
+def tracker_entry(job, name):
+    """The registry entry of tracker ``name`` of a job, rebuilt on the worker."""
+    from vsreplay.replay import registry
+
+    plan = job["tracker_plan"][name]
+    return registry.resolve(name, definitions={name.partition("?")[0]: plan["trax"]}
+                            if plan["trax"] else None, app_dir=plan["app_dir"], check=False)
+
+
 def _valid_dataset(path):
     from vsreplay.dataset import is_dataset, open_dataset, validate_dataset
     from vsreplay.errors import VsreplayError
@@ -89,7 +135,8 @@ def _valid_run(path, dataset, tracker):
         run, _ = read_run(path)
     except VsreplayError:
         return False
-    return run.get("tracker", {}).get("name") == tracker and \
+    return isinstance(run.get("tracker"), dict) and run["tracker"].get("name") == tracker \
+        and \
         run.get("dataset", {}).get("manifest_sha256") == sha256_file(
             Path(dataset) / "manifest.json")
 
@@ -115,10 +162,10 @@ def _score(job, dataset, tracker, root):
 
     key = job["score_keys"][tracker]
     path = Path(root) / "runs" / key
-    if _valid_run(path, dataset, tracker):
+    if _valid_run(path, dataset, job["tracker_plan"][tracker]["spec"]):
         return read_run(path)[0], "reused", 0.0
     t0 = time.perf_counter()
-    run = score_dataset(open_dataset(dataset), tracker, path,
+    run = score_dataset(open_dataset(dataset), tracker_entry(job, tracker), path,
                         protocol=Protocol(fail_px=job["fail_px"]), replace=path.exists())
     return run, "computed", time.perf_counter() - t0
 

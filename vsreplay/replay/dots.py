@@ -122,33 +122,34 @@ def _inside(shape, p):
 
 
 class DotTracker:
-    """Dots of a point target in one image or both of a stereo rig.
+    """Dots of a point target in one image or both of a stereo rig (a tracker of output
+    "points": see :mod:`vsreplay.replay.registry`).
 
-    Parameters
-    ----------
-    camera : PinholeCamera
-    initial_px : ndarray, shape (N, 2), float, px
-        The dots' positions in the first (left) image, in model order.
-    initial_right_px : ndarray, shape (N, 2), or None
-        Their positions in the right image (stereo).
-
-    Notes
-    -----
-    The first call of :meth:`track` initialises on its images (thresholds and dot sizes)
-    and measures them.
+    :meth:`init` takes the dots' positions in the first images; the first call of
+    :meth:`track` initialises on its images (thresholds and dot sizes) and measures them.
     """
 
     name = "dots"
 
-    def __init__(self, camera, initial_px, initial_right_px=None):
-        self.camera = camera
-        self._init = (initial_px, initial_right_px)
+    def __init__(self):
+        self._init = None
+        self._cams = None
+
+    def init(self, initial_px, initial_right_px=None):
+        """Start from the dots' positions ``initial_px`` (N, 2) px in the first (left)
+        image, in model order, and ``initial_right_px`` (N, 2) px in the right one (stereo;
+        None otherwise)."""
+        self._init = (np.asarray(initial_px, dtype=np.float64),
+                      None if initial_right_px is None else
+                      np.asarray(initial_right_px, dtype=np.float64))
         self._cams = None
 
     def track(self, images):
         """``(left_px, right_px)``: the dots' centroids (N, 2) px, NaN rows for dots not
         found; ``right_px`` None without a right image."""
         if self._cams is None:
+            if self._init is None:
+                raise ValueError("DotTracker.track: call init() first")
             left, right = self._init
             self._cams = [_Camera1(images[0], left)]
             if right is not None and len(images) > 1:
