@@ -1,17 +1,21 @@
 #!/usr/bin/env bash
-# Set up vsreplay on this machine: Debian's headless GL packages (Mesa EGL +
-# llvmpipe), then a virtual environment in .venv with the project installed.
+# Set up vsreplay on this machine: the Debian packages its wheels need (Mesa EGL +
+# llvmpipe, OpenMP), then a virtual environment in .venv with the project installed,
+# then a check that every compiled dependency loads (scripts/check_install.py).
 # Idempotent: a second run checks and returns in about a second.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 say() { printf 'setup: %s\n' "$*" >&2; }
 
-# 1. Debian packages for headless rendering (see README, "Rendering").
-GL_PACKAGES=(libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri)
+# 1. Debian packages that the dependencies' wheels load from the system, found by
+#    setting up in a fresh Debian 12 root (scripts/fresh-machine.sh):
+#    - headless rendering (see README, "Rendering"): Mesa's EGL and llvmpipe;
+#    - libgomp1: OpenMP, which the Pinocchio wheel (`pin`) links against.
+DEB_PACKAGES=(libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libgomp1)
 if command -v dpkg-query >/dev/null 2>&1; then
   missing=()
-  for p in "${GL_PACKAGES[@]}"; do
+  for p in "${DEB_PACKAGES[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
   done
   if ((${#missing[@]})); then
@@ -60,5 +64,31 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ] || ! .venv/bin/python -
   .venv/bin/python -m pip install -q --upgrade pip >/dev/null
   .venv/bin/python -m pip install -q -e '.[test]'
   echo "$want" > "$stamp"
+fi
+
+# 4. Every compiled dependency loads and computes one small thing, so that a missing
+#    system library is a one-line set-up error (module, library, Debian package), not a
+#    failing test. The check costs about 5 s (4.9 s measured in a fresh Debian 12 root,
+#    1.5 s of it one EGL context and frame, most of the rest imports): too much for every
+#    `scripts/test.sh`, whose stamped second run takes 0.2-0.3 s. So it is stamped, and
+#    runs again whenever the Debian package database changes (/var/lib/dpkg/status: a
+#    library removed, upgraded or installed), the venv's packages change (pip's install
+#    stamp and the names and versions of the installed distributions), or the check or
+#    the renderer module it goes through changes. Without a dpkg database there is
+#    nothing to watch: it runs every time.
+check_stamp=".venv/.vsreplay-checked"
+check_want=
+if [ -f /var/lib/dpkg/status ]; then
+  check_want=$( (cat "$stamp"; sha256sum /var/lib/dpkg/status scripts/check_install.py \
+                 vsreplay/synth/render.py; ls -d .venv/lib/python3*/site-packages/*.dist-info) \
+               2>/dev/null | sha256sum | cut -d' ' -f1) || check_want=  # unreadable: check
+fi
+if [ -z "$check_want" ] || [ ! -f "$check_stamp" ] || [ "$(cat "$check_stamp")" != "$check_want" ]; then
+  rm -f "$check_stamp"
+  if ! .venv/bin/python scripts/check_install.py; then
+    say "a compiled dependency does not load (above); install what is named and run again"
+    exit 1
+  fi
+  [ -z "$check_want" ] || echo "$check_want" > "$check_stamp"
 fi
 say "ready: .venv/bin/vsreplay"

@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 from helpers import make_dataset
 
+from vsreplay.cli import main
 from vsreplay.errors import InputError
 from vsreplay.replay import metrics
 from vsreplay.reports.gate import (
@@ -45,10 +46,12 @@ def _run(path, tracker="seed", scenario="book-clean", **values):
     path.mkdir(parents=True)
     run = {"metric_spec_version": metrics.METRIC_SPEC_VERSION,
            "tracker": {"name": tracker, "config": {}},
-           "dataset": {"path": "/nowhere", "scenario": scenario, "seed": 1},
+           "dataset": {"path": "/nowhere", "scenario": scenario, "seed": 1, "frames": 1,
+                       "fps": 25.0},
            "summary": {k: {"value": v, "unit": metrics.UNITS[k]} for k, v in values.items()}}
     (path / "run.json").write_text(json.dumps(run))
-    pd.DataFrame({"frame": [0], "event": ["init"]}).to_parquet(path / "frames.parquet")
+    pd.DataFrame({"frame": [0], "event": ["init"], "failure": [False]}).to_parquet(
+        path / "frames.parquet")
     return path
 
 
@@ -345,11 +348,19 @@ def test_gate_on_a_scored_run(tmp_path):
     assert run_gate(run, tight).exit_code == 1
 
 
-def test_the_example_gate_in_docs_parses():
+def test_the_example_gate_in_docs_works_as_its_first_line_says(tmp_path, capsys):
     from pathlib import Path
 
-    cfg = load_gate_config(Path(__file__).parents[1] / "docs" / "gate.example.toml")
+    example = Path(__file__).parents[1] / "docs" / "gate.example.toml"
+    cfg = load_gate_config(example)
     assert cfg.not_computable == "fail"
     assert [t.metric for t in cfg.thresholds] == [
-        "contour_error_mean_px", "failures_per_100_frames", "precision_at_2px",
-        "time_median_ms"]
+        "contour_error_mean_px", "failures_per_100_frames", "precision_at_2px"]
+    # `vsreplay gate RUNS --config docs/gate.example.toml`, without a baseline: a verdict
+    good = _run(tmp_path / "good", contour_error_mean_px=0.2, failures_per_100_frames=0.0,
+                precision_at_2px=1.0)
+    bad = _run(tmp_path / "bad", contour_error_mean_px=0.7, failures_per_100_frames=0.0,
+               precision_at_2px=1.0)
+    assert main(["gate", str(good), "--config", str(example)]) == 0
+    assert main(["gate", str(bad), "--config", str(example)]) == 1
+    capsys.readouterr()

@@ -90,19 +90,28 @@ def test_export_writes_recordings_and_trajectories_outside_the_inputs(replay_run
     run, ds = replay_run
     out = tmp_path / "exports"
     assert main(["export", str(run), str(ds), "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == [f"{ds.name}.tum", "seed.rrd"]
+    # a replay run is named by its dataset and tracker: two trackers' runs never collide
+    rrd = f"{ds.name}-seed.rrd"
+    assert sorted(p.name for p in out.iterdir()) == sorted([f"{ds.name}.tum", rrd])
     truth = pd.read_parquet(ds / "truth.parquet")
     t, poses, _ = read_tum_like_evo(out / f"{ds.name}.tum")
     np.testing.assert_array_equal(t, truth["t_s"].to_numpy())
     np.testing.assert_allclose(poses[:, 0, 3], truth["cam2world_03"].to_numpy(), atol=1e-12)
-    _, data = read_rrd(out / "seed.rrd")
+    _, data = read_rrd(out / rrd)
     rows = next(iter(data["world/camera"].values()))
     assert sorted(r[0] for r in rows if r[0] is not None) == list(range(16))
     # again without --force: refused, nothing changed
-    before = (out / "seed.rrd").read_bytes()
+    before = (out / rrd).read_bytes()
     assert main(["export", str(run), "--out", str(out)]) == 2
     assert "already exists" in _one_line_error(capsys)
-    assert (out / "seed.rrd").read_bytes() == before
+    assert (out / rrd).read_bytes() == before
+    # with --force: a recording is replaced, anything else is not
+    (out / f"{ds.name}.tum").write_text("my notes\n")
+    assert main(["export", str(run), str(ds), "--out", str(out), "--force"]) == 2
+    assert "is not a recording or TUM file an export wrote" in _one_line_error(capsys)
+    assert (out / f"{ds.name}.tum").read_text() == "my notes\n"
+    assert main(["export", str(run), "--out", str(out), "--force"]) == 0
+    capsys.readouterr()
     # into the run folder: refused
     assert main(["export", str(run), "--out", str(run / "x")]) == 2
     assert "is inside the input" in _one_line_error(capsys)

@@ -38,7 +38,12 @@ def snapshot(root):
         for f in filenames:
             p = Path(dirpath, f)
             rel = str(p.relative_to(root))
-            out[rel] = "link" if p.is_symlink() else hashlib.sha256(p.read_bytes()).hexdigest()
+            if p.is_symlink():
+                out[rel] = "link"
+            elif not p.is_file():  # a FIFO or a device: its kind (reading it would block)
+                out[rel] = f"special {os.stat(p).st_mode:o}"
+            else:
+                out[rel] = hashlib.sha256(p.read_bytes()).hexdigest()
     return out
 
 

@@ -109,7 +109,7 @@ def test_a_scheduler_that_does_not_answer_is_exit_2_within_the_timeout(tmp_path,
                  "--scheduler", "tcp://127.0.0.1:9"]) == 2
     assert time.perf_counter() - t0 < 20.0  # SCHEDULER_TIMEOUT_S = 10 s, plus start-up
     err = capsys.readouterr().err
-    assert "--scheduler tcp://127.0.0.1:9: no answer within 10 s" in err, err
+    assert "--scheduler tcp://127.0.0.1:9: cannot connect: Connection refused" in err, err
 
 
 @pytest.fixture(scope="module")

@@ -111,7 +111,8 @@ def _parser():
     sv = sub.add_parser("servo", help="run servo tasks in the kinematic twin ('servo list': "
                         "laws, robots, sources, noise models, servo scenarios)")
     sv.add_argument("scenarios", nargs="+", metavar="SCENARIO",
-                    help="servo scenarios (names from 'servo list', or SPEC.toml), or a synth "
+                    help="servo scenarios (names from 'servo list', wildcards such as "
+                    "'table1-*', '!PATTERN' to drop matches, or SPEC.toml), or a synth "
                     "scenario with --law; 'list' lists what there is")
     sv.add_argument("--law", help="the control law (overrides the spec's)")
     sv.add_argument("--source", help="feature source: truth, noise:MODEL, rendered[:TRACKER] "
@@ -129,7 +130,8 @@ def _parser():
                     metavar="KEY=VALUE", help="override a servo spec field, e.g. --set "
                     "control.tolerance=1e-6")
     sv.add_argument("--out", type=Path, default=Path("servo-runs"),
-                    help="root of the servo run folders (one per scenario)")
+                    help="root of the servo run folders, one per scenario (default "
+                    "./servo-runs)")
     sv.add_argument("--force", action="store_true", help="replace existing servo run folders")
     sv.add_argument("--quiet", action="store_true", help="no progress bar (rendered sources)")
     sv.add_argument("--record", action="store_true", help="add a rerun recording "
@@ -150,6 +152,8 @@ def _parser():
     sw.add_argument("--dry-run", action="store_true", help="print the plan and its estimated "
                     "cost, run nothing")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.add_argument("--allow-outside-files", action="store_true", help="let the sequences' "
+                    "specs read files (a TUM trajectory) outside their own folders")
 
     ex = sub.add_parser("export", help="rerun recordings and TUM trajectories of run "
                         "folders and datasets; 'export vot DATASET ... OUT': a VOT toolkit "
@@ -567,7 +571,7 @@ def cmd_sweep(args):
     from vsreplay.outputs import single_component
 
     out = args.out or Path("sweeps") / single_component(spec.name, "sweep name")
-    jobs = plan_sweep(spec, base)
+    jobs = plan_sweep(spec, base, args.allow_outside_files)
     check_sweep_destination(out, spec, [args.spec])
     plan = estimate(jobs)
     print(f"sweep {spec.name}: {plan['sequences']} sequences ({plan['frames']} frames), "
@@ -585,7 +589,8 @@ def cmd_sweep(args):
     with tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="sequence",
               disable=True if args.quiet else None, file=sys.stderr) as bar:
         doc = run_sweep(spec, base, out, workers=args.workers, scheduler=args.scheduler,
-                        progress=lambda rows: bar.update(1), inputs=[args.spec])
+                        progress=lambda rows: bar.update(1), inputs=[args.spec],
+                        allow_outside=args.allow_outside_files)
     c = doc["counts"]
     print(f"sweep {spec.name}: {c.get('computed', 0)} computed, {c.get('reused', 0)} reused, "
           f"{c.get('failed', 0)} failed units in {doc['wall_time_s']:.1f} s -> {out}")
@@ -610,42 +615,10 @@ def cmd_export(args):
         return _export_vot(args)
     if args.out is None:
         raise InputError("export: --out DIR is required (or 'export vot DATASET ... OUT')")
-    from vsreplay.dataset import is_dataset
-    from vsreplay.outputs import check_destination
-    from vsreplay.replay.scoring import is_run_folder
-    from vsreplay.reports import exports, recording
-    from vsreplay.servo.runs import is_servo_run
+    from vsreplay.reports.exports import export_files
 
-    check_destination(args.out, args.paths, "--out")
-    if args.out.exists() and not args.out.is_dir():
-        raise InputError(f"--out {args.out}: is a file; expected a folder to write into")
-    jobs = []
-    for p in args.paths:
-        kind = ("replay" if is_run_folder(p) else "servo" if is_servo_run(p)
-                else "dataset" if is_dataset(p) else None)
-        if kind is None:
-            raise InputError(f"{p}: not a replay run folder, a servo run folder or a dataset")
-        name = p.resolve().name
-        outs = {"replay": [".rrd"], "servo": [".rrd", ".tum"], "dataset": [".tum"]}[kind]
-        for ext in outs:
-            target = args.out / f"{name}{ext}"
-            if target.exists() and not args.force:
-                raise InputError(f"{target}: already exists; use --force to replace it")
-            jobs.append((kind, p, target))
-    if len({t for *_, t in jobs}) != len(jobs):
-        raise InputError("export: two inputs share a folder name; their files would collide")
-    args.out.mkdir(parents=True, exist_ok=True)
-    for kind, p, target in jobs:
-        if target.suffix == ".rrd" and kind == "replay":
-            recording.record_replay_run(p, target)
-        elif target.suffix == ".rrd":
-            frames = p / "frames" if (p / "frames" / "manifest.json").is_file() else None
-            recording.record_servo_run(p, target, frames)
-        elif kind == "servo":
-            exports.servo_tum(p, target)
-        else:
-            exports.dataset_tum(p, target)
-        print(f"{kind} {p} -> {target}")
+    for kind, path, target in export_files(args.paths, args.out, replace=args.force):
+        print(f"{kind} {path} -> {target}")
 
 
 def _runs_and_sweeps(paths):
@@ -663,21 +636,31 @@ def _print_image_runs(outs):
     median step time."""
     from vsreplay.replay.scoring import lost_summary, read_run
 
-    print(f"{'tracker':<10}{'frames':>8}{'lost':>8}{'longest lost':>14}{'median step':>13}")
-    print(f"{'':<10}{'':>8}{'(frames)':>8}{'(frames)':>14}{'(ms)':>13}")
-    for out in outs:
-        run, df = read_run(out)
-        s = lost_summary(df)
+    loaded = [read_run(out) for out in outs]
+    summaries = [lost_summary(df) for _, df in loaded]
+    corners = any(s["corner_rms_mean_px"] is not None for s in summaries)
+    width = max(10, *(len(run["tracker"]["name"]) + 2 for run, _ in loaded))
+    print(f"{'tracker':<{width}}{'frames':>8}{'lost':>8}{'longest lost':>14}"
+          f"{'median step':>13}" + (f"{'corner RMS':>12}" if corners else ""))
+    print(f"{'':<{width}}{'':>8}{'(frames)':>8}{'(frames)':>14}{'(ms)':>13}"
+          + (f"{'(px)':>12}" if corners else ""))
+    for (run, _), s in zip(loaded, summaries, strict=True):
         step = "—" if s["median_step_ms"] is None else f"{s['median_step_ms']:.2f}"
-        print(f"{run['tracker']['name']:<10}{s['frames']:>8}{s['frames_lost']:>8}"
-              f"{s['longest_lost_spell']:>14}{step:>13}")
+        corner = "" if not corners else "—".rjust(12) if s["corner_rms_mean_px"] is None \
+            else f"{s['corner_rms_mean_px']:12.3f}"
+        print(f"{run['tracker']['name']:<{width}}{s['frames']:>8}{s['frames_lost']:>8}"
+              f"{s['longest_lost_spell']:>14}{step:>13}{corner}")
 
 
 def cmd_report(args):
+    from tqdm import tqdm
+
     from vsreplay.reports.html import write_report
 
     runs, sweeps = _runs_and_sweeps(args.runs)
-    write_report([*runs, *sweeps], args.out)
+    with tqdm(total=len(runs), desc=f"report {args.out.name}", unit="run", disable=None,
+              file=sys.stderr, leave=False) as bar:
+        write_report([*runs, *sweeps], args.out, progress=bar.update)
     what = [f"{len(runs)} runs"] if runs else []
     what += [f"{len(sweeps)} sweep" + ("s" if len(sweeps) != 1 else "")] if sweeps else []
     print(f"report: {args.out} ({', '.join(what)})")
@@ -750,17 +733,27 @@ def cmd_servo(args):
                                                progress=bar.update,
                                                before_commit=_servo_recorder(out, args.record))
         _print_servo(spec, result, summary, out)
+    print(f"servo runs: {args.out} ({len(specs)} run folder{'s' if len(specs) != 1 else ''}"
+          f"; vsreplay report {args.out} --out REPORT.html draws them)")
 
 
 def _expand_servo_names(names):
-    """Names with shell wildcards (``table1-*``) matched against the servo catalogue."""
+    """Names with shell wildcards (``table1-*``) matched against the servo catalogue; a
+    name ``!PATTERN`` drops what it matches from those before it (``'!*-rendered'``)."""
     import fnmatch
 
-    from vsreplay.servo.spec import list_servo_scenarios
+    from vsreplay.servo.catalogue import list_servo_scenarios
 
     known = [n for n, _, _ in list_servo_scenarios()]
     out = []
     for name in names:
+        if name.startswith("!"):
+            dropped = [n for n in out if fnmatch.fnmatch(n, name[1:])]
+            if not dropped:
+                raise InputError(f"servo scenario pattern {name!r}: drops none of "
+                                 f"{', '.join(out) or 'the names before it'}")
+            out = [n for n in out if n not in dropped]
+            continue
         if any(c in name for c in "*?[") and not Path(name).exists():
             hits = fnmatch.filter(known, name)
             if not hits:
@@ -775,7 +768,10 @@ def _expand_servo_names(names):
 def _print_servo(spec, result, summary, out):
     def fmt(v, f):
         return "—" if v is None else format(v, f)
-    print(f"{spec.name}: {spec.law}, {result.stop_reason} after {result.steps} steps "
+    when = (f"converged at step {summary['steps_to_converge']} ({result.steps} steps run)"
+            if summary.get("steps_to_converge") is not None
+            else f"{result.stop_reason} after {result.steps} steps")
+    print(f"{spec.name}: {spec.law}, {when} "
           f"(final error {fmt(summary['final_position_error_mm'], '.3g')} mm, "
           f"{fmt(summary['final_orientation_error_deg'], '.3g')} deg; path ratio "
           f"{fmt(summary['path_length_ratio'], '.3f')}; min border margin "
@@ -783,15 +779,19 @@ def _print_servo(spec, result, summary, out):
 
 
 def _servo_list():
-    from vsreplay.servo.laws import LAWS
-    from vsreplay.servo.measure import NOISE_MODELS
-    from vsreplay.servo.robots import ROBOTS
-    from vsreplay.servo.runs import SOURCES
-    from vsreplay.servo.spec import list_servo_scenarios
+    """The laws, robots, sources, noise models and servo scenarios, from plain data (no
+    numerics imported: it answers at once)."""
+    from vsreplay.servo.catalogue import (
+        LAW_INFO,
+        NOISE_MODELS,
+        ROBOTS,
+        SOURCES,
+        list_servo_scenarios,
+    )
 
     print("laws:")
-    for name, law in sorted(LAWS.items()):
-        print(f"  {name:<12} needs {law.needs:<7} {law.description} [{law.reference}]")
+    for name, (needs, desc, ref, _, _) in sorted(LAW_INFO.items()):
+        print(f"  {name:<12} needs {needs:<7} {desc} [{ref}]")
     print("robots:")
     print(f"  {'free':<12} a free-flying camera (the screw applied exactly on SE(3))")
     for name, desc in ROBOTS.items():

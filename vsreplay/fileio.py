@@ -121,9 +121,13 @@ def _is_float(text):
 
 
 def sha256_file(path, chunk=1 << 20):
-    """Hex sha256 of a file's bytes, read in chunks (memory flat in the file's size)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
+    """Hex sha256 of a regular file's bytes, read in chunks (memory flat in the file's
+    size); InputError for a FIFO, a device or a folder (they never end, or block)."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+            raise InputError(f"{path}: expected a regular file to hash")
+        h = hashlib.sha256()
         while block := f.read(chunk):
             h.update(block)
     return h.hexdigest()
@@ -173,3 +177,27 @@ def folder_document(folder, name, beside):
         return read_document(doc, name)
     except InputError:
         return None
+
+
+def read_parquet(path, what):
+    """A Parquet table as a pandas DataFrame: a regular file (not a FIFO or a device), of at
+    most :data:`~vsreplay.limits.MAX_PARQUET_BYTES`, that pyarrow can read; InputError
+    naming the file and what was found otherwise (pyarrow raises many types for a damaged
+    or foreign file)."""
+    import pandas as pd
+
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        raise InputError(f"{path}: cannot read {what}: {e.strerror or e}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{path}: cannot read {what}: expected a regular file")
+    if st.st_size > limits.MAX_PARQUET_BYTES:
+        raise InputError(f"{path}: {what} of {st.st_size} bytes; the limit is "
+                         f"{limits.MAX_PARQUET_BYTES} bytes")
+    try:
+        return pd.read_parquet(path)
+    except Exception as e:  # ArrowInvalid, OSError, ValueError, ...
+        first = (str(e).splitlines() or [type(e).__name__])[0][:200]
+        raise InputError(f"{path}: cannot read {what} (not a Parquet table?): {first}") from None

@@ -21,6 +21,11 @@ MAX_ABS_VALUE = 1e6
 MAX_TEXT_FILE_BYTES = 256 << 20
 #: Size of a JSON or TOML file (manifest, run.json, spec, gate config), bytes.
 MAX_DOCUMENT_BYTES = 64 << 20
+#: Size of a URDF robot file, bytes, and its links (or joints): a robot arm has a handful.
+MAX_URDF_BYTES = 4 << 20
+MAX_URDF_LINKS = 64
+#: Size of a Parquet table read back (frames.parquet, steps.parquet, results), bytes.
+MAX_PARQUET_BYTES = 1 << 30
 #: Nesting depth of a JSON or TOML document.
 MAX_NESTING = 64
 

@@ -347,19 +347,21 @@ class AtomicDir:
         return False
 
 
-def write_file_atomic(path, data, *, inputs=(), what="file"):
+def write_file_atomic(path, data, *, inputs=(), what="file", locked=False):
     """Write ``data`` (bytes or str, UTF-8) to the file ``path`` whole or not at all.
 
     An existing regular file at ``path`` is replaced (that is what writing a report or a
     result file means); a folder or anything else at ``path`` is an error. ``path`` must
-    not be an input nor lie inside one (:func:`check_destination`).
+    not be an input nor lie inside one (:func:`check_destination`). ``locked``: the caller
+    holds ``path``'s :class:`DestinationLock` (for the whole of a command that builds the
+    file, so that a second one fails at once).
     """
     path = Path(path)
     check_destination(path, inputs, what)
     if os.path.lexists(path) and not path.is_file():
         raise InputError(f"{what} {path}: exists and is not a file; refusing to replace it")
     payload = data.encode("utf-8") if isinstance(data, str) else bytes(data)
-    with DestinationLock(path, what):
+    with contextlib.nullcontext() if locked else DestinationLock(path, what):
         tmp = path.parent / f".{path.name}.partial-{os.getpid()}"
         try:
             with open(tmp, "xb") as f:

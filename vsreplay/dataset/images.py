@@ -44,6 +44,7 @@ class ImageFolder:
         self.size = self._check_sizes()
         if corners is None and (self.path / "corners.txt").is_file():
             corners = self.path / "corners.txt"
+        self.corners_path = None if corners is None else Path(corners)
         self.corners = None if corners is None else read_corner_file(corners, len(self.files))
 
     def _check_sizes(self):

@@ -41,7 +41,9 @@ from vsreplay.dataset.format import (
     frame_name,
 )
 from vsreplay.errors import DatasetError, InputError
+from vsreplay.fileio import nesting_depth
 from vsreplay.geometry.camera import PinholeCamera, StereoRig
+from vsreplay.limits import MAX_NESTING
 
 
 @dataclass
@@ -101,8 +103,13 @@ def read_manifest(path):
         m = json.loads(mpath.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise DatasetError(f"{mpath}: not valid JSON: {e}") from None
+    except RecursionError:
+        raise DatasetError(f"{mpath}: not valid JSON: nested deeper than Python can "
+                           f"parse") from None
     if not isinstance(m, dict):
         raise DatasetError(f"{mpath}: expected a JSON object, found {type(m).__name__}")
+    if nesting_depth(m) > MAX_NESTING:
+        raise DatasetError(f"{mpath}: nested deeper than {MAX_NESTING} levels")
     if m.get("format") != FORMAT:
         raise DatasetError(f"{mpath}: field 'format': expected {FORMAT!r}, "
                            f"found {m.get('format')!r}")

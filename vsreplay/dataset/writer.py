@@ -45,7 +45,7 @@ def is_dataset(path):
         return False
     try:
         return json.loads(mpath.read_text()).get("format") == FORMAT
-    except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError, RecursionError):
         return False
 
 

@@ -36,6 +36,8 @@ OUTPUTS = {
     "points": "the dots of a point target (servo: rendered point targets)",
 }
 
+#: The trackers file read by default: this name in the working folder.
+TRACKERS_FILE = "trackers.toml"
 #: Entry-point group of installed tracker plug-ins.
 ENTRY_POINT_GROUP = "vsreplay.trackers"
 #: Per-frame time limit of a brought-in tracker (plug-in or TraX process) unless it says, s.
@@ -499,15 +501,16 @@ def known_names():
 def list_trackers(trackers_file=None):
     """Every tracker that can be named without a module path: built-ins, installed
     plug-ins and the trackers file's TraX trackers (its entries described, unstarted)."""
-    from vsreplay.replay import trax_client
-
     out = list(BUILTINS.values())
     for entry in plugin_entries().values():
         try:
             out.append(_described(entry, f"entry point {entry.name!r}"))
         except InputError as e:  # listed with the reason it cannot be used
             out.append(replace(entry, description=f"(cannot be loaded: {e})"))
-    out += trax_client.entries(trackers_file)
+    if trackers_file is not None or Path(TRACKERS_FILE).is_file():
+        from vsreplay.replay import trax_client
+
+        out += trax_client.entries(trackers_file)
     return out
 
 

@@ -9,6 +9,7 @@ A run folder (one tracker on one dataset)::
     contours.npy    (T, N, 2) float64 px: the tracked contour (NaN where none)
 """
 
+import json
 import os
 from pathlib import Path
 
@@ -20,7 +21,14 @@ from vsreplay import limits
 from vsreplay.dataset.reader import release_pages
 from vsreplay.errors import InputError
 from vsreplay.features import normalized_area, normalized_features
-from vsreplay.fileio import folder_document, numeric_lines, read_bounded, read_document, sha256_file
+from vsreplay.fileio import (
+    folder_document,
+    numeric_lines,
+    read_bounded,
+    read_document,
+    read_parquet,
+    sha256_file,
+)
 from vsreplay.geometry.homography import apply_homography, decompose_homography
 from vsreplay.geometry.polygon import resample_closed, self_intersections, signed_area
 from vsreplay.outputs import (
@@ -333,22 +341,99 @@ def _write_run(out_dir, run, df, contours, replace=False, inputs=()):
 
 
 def read_run(path):
-    """Read a run folder: ``(run dict, frames DataFrame)``; InputError if it is not one."""
+    """Read a run folder and check what its readers rely on: ``(run dict, frames
+    DataFrame)``; InputError naming the file and field if it is not one (see
+    :func:`check_run`)."""
     path = Path(path)
     if not (path / "run.json").is_file():
         raise InputError(f"{path}: not a vsreplay run folder (run.json, frames.parquet): "
                          f"no run.json")
     run = read_document(path / "run.json", "run.json")
-    try:
-        df = pd.read_parquet(path / "frames.parquet")
-    except Exception as e:  # pyarrow raises many types for a damaged file
-        raise InputError(f"{path / 'frames.parquet'}: cannot read: "
-                         f"{str(e).splitlines()[0][:200]}") from None
+    df = read_parquet(path / "frames.parquet", "the per-frame table")
+    check_run(run, df, path)
+    return run, df
+
+
+#: frames.parquet's columns that hold text; every other one holds numbers or booleans.
+TEXT_COLUMNS = ("event", "status", "error_raised")
+_EVENTS = {"init", "track", "skip"}
+
+
+def _field(doc, keys, where, kinds, what):
+    x = doc
+    for k in keys:
+        if not isinstance(x, dict) or k not in x:
+            raise InputError(f"{where}: field '{'.'.join(keys)}' missing; expected {what}")
+        x = x[k]
+    if not isinstance(x, kinds) or (isinstance(x, bool) and bool not in kinds):
+        raise InputError(f"{where}: field '{'.'.join(keys)}': expected {what}, found "
+                         f"{json.dumps(x)[:60]}")
+    return x
+
+
+def _kind(x):
+    return {str: "a string", list: "an array", dict: "an object"}.get(type(x),
+                                                                      type(x).__name__)
+
+
+def check_run(run, df, path):
+    """InputError unless ``run`` (run.json) and ``df`` (frames.parquet) are what the scorer
+    writes: the metric spec version; ``tracker.name`` a string; ``dataset.frames`` an integer
+    and the table one row per frame, ``frame`` 0..T-1 in order; ``dataset.fps`` > 0; every
+    ``summary`` entry ``{value: number, true/false or null, unit: string}``;
+    ``stage_timing_ms`` (where there is one) numbers; the table's columns numbers or
+    booleans but the text ones (:data:`TEXT_COLUMNS`), ``event`` init/track/skip."""
+    where = Path(path) / "run.json"
     if run.get("metric_spec_version") != metrics.METRIC_SPEC_VERSION:
-        raise InputError(f"{path / 'run.json'}: field 'metric_spec_version': expected "
+        raise InputError(f"{where}: field 'metric_spec_version': expected "
                          f"{metrics.METRIC_SPEC_VERSION!r}, found "
                          f"{run.get('metric_spec_version')!r}")
-    return run, df
+    _field(run, ["tracker", "name"], where, (str,), "a tracker name")
+    frames = _field(run, ["dataset", "frames"], where, (int,), "a frame count")
+    fps = _field(run, ["dataset", "fps"], where, (int, float), "a frame rate > 0")
+    if not (frames >= 0 and np.isfinite(fps) and fps > 0):
+        raise InputError(f"{where}: field 'dataset': expected frames >= 0 and fps > 0, found "
+                         f"{frames} and {fps}")
+    summary = _field(run, ["summary"], where, (dict,), "an object of metrics")
+    for k, v in summary.items():
+        if not isinstance(v, dict) or "value" not in v:
+            raise InputError(f"{where}: field 'summary.{k}': expected an object with 'value' "
+                             f"and 'unit', found {json.dumps(v)[:60]}")
+        x = v["value"]
+        if not (x is None or isinstance(x, int | float)):
+            raise InputError(f"{where}: field 'summary.{k}.value': expected a number or null, "
+                             f"found {_kind(x)} {x!r:.40}")
+    for stage, v in run.get("stage_timing_ms", {}).items():
+        if not (isinstance(v, dict) and all(isinstance(v.get(q), int | float)
+                                            for q in ("median_ms", "p95_ms"))):
+            raise InputError(f"{where}: field 'stage_timing_ms.{stage}': expected "
+                             f"{{median_ms, p95_ms}} numbers, found {json.dumps(v)[:60]}")
+    _check_frames(df, frames, Path(path) / "frames.parquet")
+
+
+def _check_frames(df, frames, where):
+    for col in ("frame", "event", "failure"):
+        if col not in df.columns:
+            raise InputError(f"{where}: column {col!r} missing; found "
+                             f"{', '.join(map(str, df.columns))[:200]}")
+    if len(df) != frames:
+        raise InputError(f"{where}: {len(df)} rows; expected one per frame of the run's "
+                         f"dataset ({frames})")
+    for col in df.columns:
+        kind = df[col].dtype.kind
+        if col in TEXT_COLUMNS:
+            if kind != "O" or not all(isinstance(x, str) for x in df[col]):
+                raise InputError(f"{where}: column {col!r}: expected text, found "
+                                 f"{df[col].dtype}")
+        elif kind not in "biuf":
+            raise InputError(f"{where}: column {col!r}: expected numbers, found "
+                             f"{df[col].dtype}")
+    if not np.array_equal(df["frame"].to_numpy(), np.arange(frames)):
+        raise InputError(f"{where}: column 'frame': expected 0..{frames - 1} in order")
+    bad = set(df["event"]) - _EVENTS
+    if bad:
+        raise InputError(f"{where}: column 'event': {sorted(bad)[0]!r}; expected one of "
+                         f"init, track, skip")
 
 
 def find_runs(paths):
@@ -555,7 +640,7 @@ def score_images(folder, init_contour, tracker, out_dir, fps=25.0, *, replace=Fa
            "tracker": tracker_document(entry, session),
            "dataset": {"path": str(Path(folder.path).resolve()), "scenario": Path(
                folder.path).resolve().name, "seed": None, "frames": len(folder), "fps": fps,
-               "kind": "image folder"},
+               "kind": "image folder", **_corner_file(folder)},
            "protocol": {"fail_px": None, "skip_frames": 0, "reinit": "none (no truth)"},
            "summary": {k: {"value": v, "unit": metrics.UNITS.get(k, "")}
                        for k, v in summary.items()},
@@ -564,10 +649,19 @@ def score_images(folder, init_contour, tracker, out_dir, fps=25.0, *, replace=Fa
     return run
 
 
+def _corner_file(folder):
+    """The corner file of an image folder (path and sha256), where it has one."""
+    path = getattr(folder, "corners_path", None)
+    if path is None:
+        return {}
+    return {"corners_file": str(Path(path).resolve()), "corners_sha256": sha256_file(path)}
+
+
 def lost_summary(df):
     """What a run without truth says of itself: frames, frames it reported lost (or
-    could not start on), the longest run of consecutive lost frames and the median step
-    time (ms; None when no step was timed)."""
+    could not start on), the longest run of consecutive lost frames, the median step
+    time (ms; None when no step was timed) and, against a corner file, the mean corner
+    RMS error (px; None without)."""
     lost = (df["status"] == "lost").to_numpy() if "status" in df.columns else \
         np.zeros(len(df), bool)
     longest = run = 0
@@ -575,9 +669,12 @@ def lost_summary(df):
         run = run + 1 if x else 0
         longest = max(longest, run)
     steps = df["step_ms"].dropna() if "step_ms" in df.columns else pd.Series([], dtype=float)
+    corner = _col(df, "corner_rms_px")
+    corner = corner[np.isfinite(corner)]
     return {"frames": len(df), "frames_lost": int(lost.sum()),
             "longest_lost_spell": int(longest),
-            "median_step_ms": float(steps.median()) if len(steps) else None}
+            "median_step_ms": float(steps.median()) if len(steps) else None,
+            "corner_rms_mean_px": float(np.mean(corner)) if len(corner) else None}
 
 
 def score_external(ds, results_path, name, out_dir, *, replace=False, fmt="auto"):

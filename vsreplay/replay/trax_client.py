@@ -43,10 +43,9 @@ from vsreplay.errors import InputError
 from vsreplay.fileio import read_document
 from vsreplay.geometry.polygon import resample_closed
 from vsreplay.replay.api import LOST, TRACKING, TrackStep
-from vsreplay.replay.registry import Capabilities, TrackerEntry, TrackerSession
+from vsreplay.replay.registry import TRACKERS_FILE, Capabilities, TrackerEntry, TrackerSession
 from vsreplay.synth.spec import _format_error, _Model
 
-TRACKERS_FILE = "trackers.toml"
 #: In a command, the Python interpreter running vsreplay (one with vot-trax installed).
 PYTHON = "{python}"
 Seconds = Annotated[float, Field(gt=0.0, le=86400.0, allow_inf_nan=False)]

@@ -23,6 +23,7 @@ translations come back exactly, rotations within 1e-15 rad.
 
 import csv
 import io
+import os
 from pathlib import Path
 
 import numpy as np
@@ -266,3 +267,102 @@ def read_tum_like_evo(path):
     P[:, :3, 3] = mat[:, 1:4]
     return mat[:, 0], P, mat[:, 4:]
 
+
+# --------------------------------------------------------------------------- export command
+
+#: What each kind of input is exported as.
+EXPORTS = {"replay": (".rrd",), "servo": (".rrd", ".tum"), "dataset": (".tum",)}
+
+
+def _kind_of(path):
+    from vsreplay.dataset import is_dataset
+    from vsreplay.replay.scoring import is_run_folder
+    from vsreplay.servo.runs import is_servo_run
+
+    return ("replay" if is_run_folder(path) else "servo" if is_servo_run(path)
+            else "dataset" if is_dataset(path) else None)
+
+
+def export_name(kind, path):
+    """The file name (without suffix) of an input's export: a replay run folder
+    ``RUNS/<dataset>/<tracker>`` is ``<dataset>-<tracker>`` (two trackers' runs are told
+    apart, and two datasets' runs of one tracker), the others their folder's name."""
+    path = Path(path).resolve()
+    return f"{path.parent.name}-{path.name}" if kind == "replay" else path.name
+
+
+def _ours(target):
+    """Whether ``target`` is a file an export wrote (a rerun recording, a TUM file with
+    vsreplay's header): the only kind ``--force`` replaces."""
+    try:
+        with open(target, "rb") as f:
+            head = f.read(len(HEADER))
+    except OSError:
+        return False
+    return head.startswith(b"RRF2") if target.suffix == ".rrd" else head == HEADER.encode()
+
+
+def plan_exports(paths, out_dir, replace=False):
+    """``[(kind, path, target)]`` of the export command, every input and target checked
+    before anything is written: InputError for an input of no known kind, two inputs whose
+    files would collide (naming both), an existing file without ``replace``, or one that
+    is not an export's."""
+    from vsreplay.outputs import check_destination
+
+    out_dir = Path(out_dir)
+    check_destination(out_dir, paths, "--out")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out {out_dir}: is a file; expected a folder to write into")
+    jobs, seen = [], {}
+    for p in map(Path, paths):
+        kind = _kind_of(p)
+        if kind is None and (p / "manifest.json").is_file():
+            from vsreplay.dataset.reader import read_manifest
+
+            read_manifest(p)  # a dataset's manifest it cannot read: say what is wrong
+        if kind is None:
+            raise InputError(f"{p}: not a replay run folder, a servo run folder or a dataset")
+        for ext in EXPORTS[kind]:
+            target = out_dir / f"{export_name(kind, p)}{ext}"
+            if target in seen:
+                raise InputError(f"export: {seen[target]} and {p} would both be written to "
+                                 f"{target}; export them into different --out folders")
+            seen[target] = p
+            if os.path.lexists(target):
+                if not replace:
+                    raise InputError(f"{target}: already exists; use --force to replace it")
+                if not target.is_file() or not _ours(target):
+                    raise InputError(f"{target}: exists and is not a recording or TUM file "
+                                     f"an export wrote; refusing to replace it, even with "
+                                     f"--force")
+            jobs.append((kind, p, target))
+    return jobs
+
+
+def export_files(paths, out_dir, replace=False):
+    """Write the rerun recordings and TUM trajectories of replay runs, servo runs and
+    datasets into ``out_dir`` (each input read through its own validation first); yields
+    ``(kind, path, target)`` as each file is written."""
+    from vsreplay.dataset import open_dataset, validate_dataset
+    from vsreplay.reports import recording
+
+    jobs = plan_exports(paths, out_dir, replace)
+    for kind, p, _ in jobs:  # every input checked before the first file is written
+        if kind == "dataset":
+            validate_dataset(open_dataset(p))
+    try:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"--out {out_dir}: cannot create the folder: {e.strerror or e}") \
+            from None
+    for kind, p, target in jobs:
+        if target.suffix == ".rrd" and kind == "replay":
+            recording.record_replay_run(p, target)
+        elif target.suffix == ".rrd":
+            frames = p / "frames" if (p / "frames" / "manifest.json").is_file() else None
+            recording.record_servo_run(p, target, frames)
+        elif kind == "servo":
+            servo_tum(p, target)
+        else:
+            dataset_tum(p, target)
+        yield kind, p, target

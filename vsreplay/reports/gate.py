@@ -425,6 +425,13 @@ def _names(run):
     return tracker, dataset
 
 
+def _dataset_identity(run):
+    """The sha256 of the manifest of the dataset a replay run was scored on, or None."""
+    d = run.get("dataset")
+    sha = d.get("manifest_sha256") if isinstance(d, dict) else None
+    return sha if isinstance(sha, str) else None
+
+
 _SHOWN = {"<=": ("≤", ">"), ">=": ("≥", "<")}  # (passed, failed)
 
 
@@ -539,6 +546,13 @@ def run_gate(run_dir, config, baseline_dir=None, any_baseline=False):
                                  f"(tracker or law / dataset or task) but the run {path} is "
                                  f"{'/'.join(_names(run))}; give the baseline of the same "
                                  f"tracker and dataset, or --any-baseline to compare anyway")
+            a, b = _dataset_identity(base[0]), _dataset_identity(run)
+            if not any_baseline and a is not None and b is not None and a != b:
+                raise InputError(f"--baseline {base[1]}: scored on another dataset than the "
+                                 f"run {path} (of the same scenario, but its manifest's "
+                                 f"sha256 {a[:12]}... is not {b[:12]}...: another seed, size "
+                                 f"or generation); give a baseline scored on the same "
+                                 f"dataset, or --any-baseline to compare anyway")
         for th in config.thresholds:
             c = _check(th, run, path, base)
             if not c.computable and config.not_computable == "pass":

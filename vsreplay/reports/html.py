@@ -39,7 +39,7 @@ from matplotlib.patches import Patch
 from vsreplay.dataset import OCCLUDED, OUTSIDE
 from vsreplay.errors import InputError, VsreplayError
 from vsreplay.fileio import sha256_file
-from vsreplay.outputs import write_file_atomic
+from vsreplay.outputs import DestinationLock, check_destination, write_file_atomic
 from vsreplay.replay import metrics
 from vsreplay.replay.scoring import read_run
 
@@ -213,7 +213,8 @@ def _group(runs):
         datasets[r.dataset_key].runs.append(r)
     labels = {}
     for d in datasets.values():
-        base = f"{d.info.get('scenario', '?')} (seed {d.info.get('seed', '?')})"
+        base = f"{d.info.get('scenario', '?')} " + (
+            "(recording)" if _is_recording(d) else f"(seed {d.info.get('seed', '?')})")
         labels[base] = labels.get(base, 0) + 1
         d.label = base if labels[base] == 1 else f"{base} #{labels[base]}"
     # a tracker run twice on one dataset (two configurations): name its folders
@@ -229,6 +230,12 @@ def _group(runs):
     for r in runs:
         r.color = colors[r.label]
     return list(datasets.values()), order, colors
+
+
+def _is_recording(d):
+    """Whether the runs of ``d`` were scored on an image folder (a recording: no truth but
+    its corner file, no failure check, no re-initialisation)."""
+    return d.info.get("kind") == "image folder"
 
 
 # --------------------------------------------------------------------------- figures
@@ -298,8 +305,9 @@ def _error_figure(d, prefix):
         labels.append("outside the image (right axis)")
     if not handles:
         ax2.set_visible(False)
-        handles.append(Patch(color="none"))
-        labels.append("no occlusion, all in view")
+        if not _is_recording(d):  # (a recording has no truth of either)
+            handles.append(Patch(color="none"))
+            labels.append("no occlusion, all in view")
     ax2.set_ylim(0, 1)
     ax2.set_ylabel("fraction of contour (0–1)", color="0.35")
     ax2.tick_params(colors="0.35")
@@ -308,11 +316,13 @@ def _error_figure(d, prefix):
     ax.set_zorder(ax2.get_zorder() + 1)
     ax.patch.set_visible(False)
     fail_px = d.runs[0].run.get("protocol", {}).get("fail_px")
+    # a recording has no contour truth: its corner file's RMS error, where it has one
+    column = "corner_rms_px" if _is_recording(d) else "alignment_error_px"
     positive = []
     any_failure = False
     for r in d.runs:
         fx = _col(r.df, "frame")
-        err = _col(r.df, "alignment_error_px")  # what the failure threshold applies to
+        err = _col(r.df, column)  # what the failure threshold applies to
         err = np.where(_event(r.df) == "skip", np.nan, err)
         err = np.where(err > 0, err, np.nan)
         positive.append(err[np.isfinite(err)])
@@ -339,7 +349,8 @@ def _error_figure(d, prefix):
         ax.set_ylim(lo / 1.8, hi * 1.8)
     else:
         ax.set_ylim(1e-3, 10.0)
-        ax.text(0.5, 0.5, "no contour error to show", transform=ax.transAxes,
+        ax.text(0.5, 0.5, "no error to show: a recording without a corner file has no truth"
+                if _is_recording(d) else "no contour error to show", transform=ax.transAxes,
                 ha="center", va="center", color="0.4")
     if fail_px:
         ax.axhline(float(fail_px), color="#c0392b", ls="--", lw=1)
@@ -351,7 +362,8 @@ def _error_figure(d, prefix):
     if len(x):
         ax.set_xlim(float(np.nanmin(x)) - 0.5, float(np.nanmax(x)) + 0.5)
     ax.set_xlabel("frame (index)")
-    ax.set_ylabel("alignment error (px, log scale)")
+    ax.set_ylabel("corner RMS error (px, log scale)" if column == "corner_rms_px"
+                  else "alignment error (px, log scale)")
     _style(ax)
     ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.07, 1.0), frameon=False,
               fontsize=9)
@@ -479,6 +491,8 @@ def _strip(d):
     path = d.info.get("path")
     if not path:
         return [], "frames not shown: run.json has no dataset path"
+    if _is_recording(d):
+        return _strip_recording(d, path)
     try:
         ds = open_dataset(path)
         sha = d.info.get("manifest_sha256")
@@ -511,6 +525,41 @@ def _strip(d):
     notes = [f"{r.label}: contour not drawn ({r.contours_note})" for r in d.runs
              if r.contours_note]
     return thumbs, "; ".join(notes) or None
+
+
+def _strip_recording(d, path):
+    """The thumbnails of a recording's runs: each tracker's contour, and the corner file's
+    quadrilateral (green) where there is one."""
+    from vsreplay.dataset import ImageFolder
+
+    corners = d.info.get("corners_file")
+    try:
+        if corners and d.info.get("corners_sha256") and \
+                sha256_file(corners) != d.info["corners_sha256"]:
+            corners = None  # changed since the run: not the truth it was scored on
+        folder = ImageFolder(path, corners=corners or None)
+        T = len(folder)
+        ks = sorted({int(k) for k in np.linspace(0, T - 1, min(_STRIP_FRAMES, T)).round()})
+        thumbs = []
+        for k in ks:
+            frame = next(folder.frames(k, k + 1))
+            quad = folder.corners[k] if folder.corners is not None else np.zeros((0, 2))
+            img, zoom = _thumbnail(frame.image, quad, np.zeros(len(quad), np.uint8),
+                                   d.runs, k)
+            ok, buf = cv2.imencode(".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR),
+                                   [cv2.IMWRITE_JPEG_QUALITY, 90])
+            if not ok:
+                raise VsreplayError("JPEG encoding failed")
+            thumbs.append({
+                "frame": k, "time_s": frame.time_s, "zoom": zoom, "occluded": None,
+                "src": "data:image/jpeg;base64," + base64.b64encode(buf.tobytes()).decode(),
+                "states": [s for r in d.runs if (s := _state(r, k))["state"]]})
+    except (VsreplayError, OSError, StopIteration, IndexError) as e:
+        return [], f"frames not shown: {e}"
+    note = "the recording's frames: each tracker's contour" + (
+        ", the corner file's quadrilateral in green" if folder.corners is not None else
+        " (no corner file: no truth drawn)")
+    return thumbs, note
 
 
 def _run_contour(r, k):
@@ -709,7 +758,7 @@ def _config_rows(cfg):
 # --------------------------------------------------------------------------- page
 
 
-def build_report(run_dirs, title=None, report_dir=None):
+def build_report(run_dirs, title=None, report_dir=None, progress=None):
     """The report's HTML text (see :func:`write_report`); links are relative to
     ``report_dir`` (default: the working folder). Sweep folders among ``run_dirs`` get a
     sweep section each (alone: a sweep report)."""
@@ -733,7 +782,7 @@ def build_report(run_dirs, title=None, report_dir=None):
 
     servo_dirs = [p for p in run_dirs if is_servo_run(p)]
     run_dirs = [p for p in run_dirs if not is_servo_run(p)]
-    servo = _servo_section(servo_dirs, report_dir) if servo_dirs else None
+    servo = _servo_section(servo_dirs, report_dir, progress) if servo_dirs else None
     if not run_dirs:
         return _environment().get_template("servo.html.j2").render(
             title=title or f"vsreplay servo report: {len(servo['runs'])} run" + (
@@ -744,9 +793,11 @@ def build_report(run_dirs, title=None, report_dir=None):
     versions = sorted({str(r.run.get("metric_spec_version")) for r in runs})
     sections = []
     for i, d in enumerate(datasets):
+        if progress is not None:
+            progress(len(d.runs))
         thumbs, note = _strip(d)
         sections.append({
-            "id": f"ds{i}", "label": d.label, "info": d.info,
+            "id": f"ds{i}", "label": d.label, "info": d.info, "recording": _is_recording(d),
             "protocol": d.runs[0].run.get("protocol", {}),
             "trackers": [{"label": r.label, "color": r.color} for r in d.runs],
             "error_svg": _error_figure(d, f"f{i}a"),
@@ -785,12 +836,12 @@ def _sweep_section(path, i):
     return sweep_context(read_sweep(path)[0], prefix=f"sw{i}")
 
 
-def _servo_section(paths, report_dir=None):
+def _servo_section(paths, report_dir=None, progress=None):
     from vsreplay.reports.servo import servo_context
     from vsreplay.servo.runs import read_servo_run
 
     return servo_context([read_servo_run(p) for p in paths], [Path(p) for p in paths],
-                         report_dir)
+                         report_dir, progress)
 
 
 def _environment():
@@ -802,7 +853,7 @@ def _environment():
     return env
 
 
-def write_report(run_dirs, out_html, title=None):
+def write_report(run_dirs, out_html, title=None, progress=None):
     """Write one self-contained HTML report of the run folders ``run_dirs``.
 
     Parameters
@@ -814,6 +865,8 @@ def write_report(run_dirs, out_html, title=None):
         The HTML file to write (its folder is created); written atomically.
     title : str, optional
         The page title (default: the datasets' names).
+    progress : callable, optional
+        Called with the number of run folders whose part is being drawn.
 
     Returns
     -------
@@ -827,5 +880,10 @@ def write_report(run_dirs, out_html, title=None):
         ``out_html``.
     """
     runs = [run_dirs] if isinstance(run_dirs, str | Path) else list(run_dirs)
-    return write_file_atomic(Path(out_html), build_report(runs, title, Path(out_html).parent),
-                             inputs=runs, what="report")
+    out = Path(out_html)
+    check_destination(out, runs, "report")
+    # locked from the start: a second report to the same file fails at once, instead of
+    # building its own and replacing this one
+    with DestinationLock(out, "report"):
+        return write_file_atomic(out, build_report(runs, title, out.parent, progress),
+                                 inputs=runs, what="report", locked=True)

@@ -25,6 +25,10 @@ duration in seconds (the dataset's ``t_s``, the servo run's ``t_s``).
 ``world/camera/image/contour/tracked``
     LineStrips2D (px), the tracker's contour (closed) on frames where it has one; a Clear
     on the others (skipped frames), so no stale contour is shown.
+``world/camera/image/tracked_points``
+    Points2D (px, servo through the renderer, point targets), the dots the tracker found;
+    a Clear where it found none. (Contour targets: their true and tracked contours go to
+    the two entities above, one a step.)
 ``world/camera/image/features``
     Points2D (px, servo), the image positions of the features (``p{i}_u``, ``p{i}_v``),
     labelled ``p{i}``, one a step.
@@ -43,7 +47,10 @@ duration in seconds (the dataset's ``t_s``, the servo run's ``t_s``).
     (``alignment_error_px``, ``contour_error_px``, ``corner_rms_px``, ...; see
     :data:`REPLAY_SCALARS`) and ``scalars/failure`` (0 or 1); servo: ``scalars/error_norm``,
     ``scalars/screw/vx_m_s`` ... ``scalars/screw/wz_rad_s``, ``scalars/joints/q{i}`` (rad
-    or m) when the run has a robot. A value is logged where it is finite (NaN: not logged).
+    or m) when the run has a robot, and with a measuring source ``scalars/source/NAME``
+    (:data:`SOURCE_SCALARS`: the tracking error px, lost 0/1, occluded and in-view
+    fractions, render and track ms). A value is logged where it is finite (NaN: not
+    logged).
 ``status``
     TextLog (replay), the tracker's event and status of each frame (``track: tracking``;
     level WARN when lost, ERROR on a failure).
@@ -84,6 +91,7 @@ CAMERA = "world/camera"
 IMAGE = "world/camera/image"
 TRUE_CONTOUR = "world/camera/image/contour/true"
 TRACKED_CONTOUR = "world/camera/image/contour/tracked"
+TRACKED_POINTS = "world/camera/image/tracked_points"
 FEATURES = "world/camera/image/features"
 FEATURES_DESIRED = "world/camera/image/features_desired"
 TARGET_OUTLINE = "world/target/outline"
@@ -536,8 +544,55 @@ def record_servo_run(run_dir, out_path, frames_dataset=None, *, check=True, name
         _log_servo_scalars(rec, steps, timeline)
         _log_features(rec, steps, timeline)
         _log_servo_events(rec, steps, timeline)
+        _log_source_scalars(rec, steps, timeline)
         if ds is not None:
+            measured = _servo_measured(run_dir, ds)
             for k in range(ds.n_frames):
                 timeline.set(rec, k)
                 _log_image(rec, ds, k)
+                _log_measured(rec, measured, k)
     return Path(out_path)
+
+
+#: The rendered source's per-step record logged as scalars (``scalars/source/NAME``).
+SOURCE_SCALARS = ("tracking_error_px", "tracker_lost", "occluded_fraction",
+                  "inview_fraction", "render_ms", "track_ms")
+
+
+def _log_source_scalars(rec, steps, timeline):
+    for name in SOURCE_SCALARS:
+        if f"src_{name}" in steps.columns:
+            _send_scalars(rec, f"scalars/source/{name}", timeline, steps[f"src_{name}"])
+
+
+def _servo_measured(run_dir, ds):
+    """``(true contours or None, tracked (K, N, 2) or None, "contour" | "points")`` of a
+    rendered servo run: the frames' true contours and what the tracker reported."""
+    planar = ds.manifest["target"]["planar"]
+    name = "tracked_contours.npy" if planar else "tracked_points.npy"
+    path = Path(run_dir) / name
+    tracked = None
+    if path.is_file():
+        try:
+            tracked = np.load(path, mmap_mode="r", allow_pickle=False)
+        except (OSError, ValueError) as e:
+            raise InputError(f"{path}: cannot read: {e}") from None
+        if tracked.ndim != 3 or tracked.shape[2] != 2 or tracked.shape[0] != ds.n_frames:
+            raise InputError(f"{path}: expected ({ds.n_frames}, N, 2), found {tracked.shape}")
+    true = ds.contours()[0] if planar else None
+    return true, tracked, "contour" if planar else "points"
+
+
+def _log_measured(rec, measured, k):
+    true, tracked, kind = measured
+    if true is not None:
+        rec.log(TRUE_CONTOUR, _strip2d(true[k]))
+    seen = None if tracked is None else np.asarray(tracked[k], dtype=np.float64)
+    ok = None if seen is None else np.all(np.isfinite(seen), axis=1)
+    if seen is None or ok.sum() < (2 if kind == "contour" else 1):
+        rec.log(TRACKED_CONTOUR if kind == "contour" else TRACKED_POINTS,
+                rr.Clear(recursive=False))
+    elif kind == "contour":
+        rec.log(TRACKED_CONTOUR, _strip2d(seen[ok]))
+    else:
+        rec.log(TRACKED_POINTS, rr.Points2D(seen[ok] + PIXEL_OFFSET))

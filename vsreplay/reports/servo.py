@@ -17,19 +17,28 @@ from matplotlib.figure import Figure
 from vsreplay.reports.html import MISSING, _mpl, _style, _svg
 from vsreplay.servo import metrics as servo_metrics
 
-COLUMNS = (  # metric, header
-    ("converged", "converged"), ("steps_to_converge", "steps"),
-    ("final_position_error_mm", "final position error"),
-    ("final_orientation_error_deg", "final orientation error"),
-    ("path_length_ratio", "camera path ratio"), ("max_path_deviation_mm", "path deviation"),
-    ("centroid_max_deviation_px", "centroid deviation"),
-    ("min_border_margin_px", "border margin"), ("steps_out_of_view", "steps out of view"),
-    ("min_joint_margin", "joint margin"), ("peak_linear_speed_mm_s", "peak speed"),
-    ("peak_angular_speed_deg_s", "peak rotation speed"),
-    ("tracking_error_median_px", "tracking error (median)"),
-    ("steps_lost", "steps lost"), ("steps_partly_occluded", "steps partly occluded"),
-    ("steps_partly_out_of_view", "steps partly out of view"),
+#: The servo table, in two parts (metric, header): one table of 16 columns does not fit a
+#: screen.
+COLUMN_GROUPS = (
+    ("outcome", (
+        ("converged", "converged"), ("steps_to_converge", "steps to converge"),
+        ("final_position_error_mm", "final position error"),
+        ("final_orientation_error_deg", "final orientation error"),
+        ("path_length_ratio", "camera path ratio"), ("max_path_deviation_mm", "path deviation"),
+        ("peak_linear_speed_mm_s", "peak speed"),
+        ("peak_angular_speed_deg_s", "peak rotation speed"))),
+    ("image, joints and measurement", (
+        ("centroid_max_deviation_px", "centroid deviation"),
+        ("min_border_margin_px", "border margin"), ("steps_out_of_view", "steps out of view"),
+        ("min_joint_margin", "joint margin"),
+        ("tracking_error_median_px", "tracking error (median)"),
+        ("steps_lost", "steps lost"), ("steps_partly_occluded", "steps partly occluded"),
+        ("steps_partly_out_of_view", "steps partly out of view"))),
 )
+COLUMNS = tuple(c for _, group in COLUMN_GROUPS for c in group)
+#: A speed curve is drawn on an axis clipped at this many times its 99th percentile when its
+#: peak is beyond (one transient would flatten every other curve); the peak is written.
+CLIP_FACTOR = 3.0
 STRIP_FRAMES = 5
 _PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
             "#7f7f7f", "#bcbd22", "#17becf")
@@ -56,8 +65,9 @@ def _time_figure(run, df, prefix):
     t = df["t_s"].to_numpy()
     fig = Figure(figsize=(11.5, 3.3), layout="constrained")
     ax1, ax2, ax3 = fig.subplots(1, 3)
-    for c in _cols(df, "e"):
-        ax1.plot(t, df[c], lw=1.1, label=c)
+    names = feature_names(run, len(_cols(df, "e")))
+    for c, name in zip(_cols(df, "e"), names, strict=True):
+        ax1.plot(t, df[c], lw=1.1, label=_mpl(name))
     ax1.set(xlabel="time (s)", ylabel=f"feature error ({_mpl(run['law'].get('units', ''))})",
             title="feature errors e = s - s*")
     if len(_cols(df, "e")) <= 10:
@@ -71,11 +81,39 @@ def _time_figure(run, df, prefix):
         ax3.plot(tv, ang[:, i], lw=1.1, label=f"ω{n}")
     ax2.set(xlabel="time (s)", ylabel="linear speed (mm/s)", title="camera screw, translation")
     ax3.set(xlabel="time (s)", ylabel="angular speed (deg/s)", title="camera screw, rotation")
+    _clip(ax2, tv, lin, "mm/s")
+    _clip(ax3, tv, ang, "deg/s")
     for ax in (ax1, ax2, ax3):
         _style(ax)
     ax2.legend(fontsize=8)
     ax3.legend(fontsize=8)
     return _svg(fig, prefix)
+
+
+def feature_names(run, k):
+    """The names of a run's ``k`` features (run.json ``law.features``; else e0, e1, ...)."""
+    names = run.get("law", {}).get("features")
+    if isinstance(names, list) and len(names) == k and all(isinstance(n, str) for n in names):
+        return names
+    return [f"e{i}" for i in range(k)]
+
+
+def _clip(ax, t, values, unit):
+    """Clip the y axis at :data:`CLIP_FACTOR` x the 99th percentile of ``|values|`` when
+    its peak is beyond, and say so on the axis."""
+    v = np.abs(np.asarray(values, dtype=np.float64))
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return
+    p99, peak = float(np.percentile(v, 99)), float(v.max())
+    if p99 <= 0 or peak <= CLIP_FACTOR * p99:
+        return
+    lim = CLIP_FACTOR * p99
+    ax.set_ylim(-1.05 * lim, 1.05 * lim)
+    flat = np.abs(np.asarray(values, dtype=np.float64)).reshape(len(t), -1)
+    k = int(np.nanargmax(np.nanmax(flat, axis=1)))
+    ax.text(0.99, 0.02, f"axis clipped: peak {peak:.3g} {unit} at t = {t[k]:.2f} s",
+            transform=ax.transAxes, ha="right", va="bottom", fontsize=7, color="0.3")
 
 
 def _space_figure(run, df, prefix):
@@ -242,6 +280,11 @@ def _law_comparison_figure(loaded, prefix):
     ax1.set(xlabel="time (s)", ylabel="‖e‖ / ‖e(0)‖", title="feature error norm")
     ax2.set(xlabel="time (s)", ylabel="mm/s", title="camera linear speed")
     ax3.set(xlabel="time (s)", ylabel="deg/s", title="camera angular speed")
+    for ax, unit in ((ax2, "mm/s"), (ax3, "deg/s")):
+        lines = [ln.get_ydata() for ln in ax.get_lines()]
+        times = [ln.get_xdata() for ln in ax.get_lines()]
+        if lines:
+            _clip(ax, np.concatenate(times), np.concatenate(lines), unit)
     for ax in (ax1, ax2, ax3):
         _style(ax)
     ax1.legend(fontsize=7)
@@ -272,7 +315,7 @@ def _comparison_figure(loaded, prefix):
     return _svg(fig, prefix)
 
 
-def servo_context(loaded, folders=None, report_dir=None):
+def servo_context(loaded, folders=None, report_dir=None, progress=None):
     """Template variables of the servo section for ``[(run dict, steps DataFrame), ...]``.
 
     Parameters
@@ -282,13 +325,21 @@ def servo_context(loaded, folders=None, report_dir=None):
         The run folders (for rendered frames and recordings).
     report_dir : Path, optional
         Folder of the report file: links to the runs' recordings are relative to it.
+    progress : callable, optional
+        Called with 1 as each run's figures are drawn.
     """
     folders = list(folders) if folders is not None else [None] * len(loaded)
     rows = []
     for i, ((run, df), folder) in enumerate(zip(loaded, folders, strict=True)):
         s = {k: v.get("value") for k, v in run.get("summary", {}).items()}
+        control = run.get("spec", {}).get("control", {})
+        if progress is not None:
+            progress(1)
         rows.append({
             "id": f"servo{i}", "name": run.get("name", "?"), "color": _PALETTE[i % 10],
+            "gain": control.get("gain"), "dt_s": control.get("dt_s"),
+            "source_parameters": _source_parameters(run),
+            "groups": [[_fmt(s.get(m)) for m, _ in group] for _, group in COLUMN_GROUPS],
             "description": run.get("spec", {}).get("description", ""),
             "law": run["law"]["name"], "reference": run["law"].get("reference", ""),
             "interaction": run["law"].get("interaction", ""), "source": run.get("source"),
@@ -303,14 +354,34 @@ def servo_context(loaded, folders=None, report_dir=None):
         })
     columns = [{"metric": m, "header": h, "unit": servo_metrics.UNITS.get(m, "")}
                for m, h in COLUMNS]
+    tables = [{"title": title, "columns": [{"metric": m, "header": h,
+                                            "unit": servo_metrics.UNITS.get(m, "")}
+                                           for m, h in group]}
+              for title, group in COLUMN_GROUPS]
     groups = {}
     for run, df in loaded:
         groups.setdefault(run.get("spec", {}).get("scenario", "?"), []).append((run, df))
     comparisons = [{"scenario": name, "svg": _comparison_figure(items, f"scmp{i}"),
                     "laws_svg": _law_comparison_figure(items, f"slaw{i}")}
                    for i, (name, items) in enumerate(groups.items()) if len(items) > 1]
-    return {"runs": rows, "columns": columns, "comparisons": comparisons,
+    return {"runs": rows, "columns": columns, "tables": tables, "comparisons": comparisons,
             "versions": sorted({str(r.get("servo_metric_version")) for r, _ in loaded})}
+
+
+def _source_parameters(run):
+    """A few words on what the source was set to: the noise model's sigma and dropout, the
+    replay error model's run, the rendered source's tracker."""
+    source = str(run.get("source", ""))
+    spec = run.get("spec", {})
+    if source.startswith("noise:"):
+        n = spec.get("noise", {})
+        return f"σ {n.get('sigma_px')} px, dropout {n.get('dropout')}"
+    if source.startswith("replay:"):
+        model = run.get("error_model") or {}
+        return f"fitted on {model.get('frames', '?')} frames of {model.get('tracker', '?')}"
+    if source.startswith("rendered"):
+        return f"tracker {source.split(':', 1)[1] if ':' in source else 'default'}"
+    return ""
 
 
 def _recording_link(folder, report_dir):

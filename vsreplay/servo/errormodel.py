@@ -574,6 +574,13 @@ def _open_run_dataset(run_dir, run):
     if not ds.manifest["target"]["planar"]:
         raise InputError(f"replay run {run_dir}: the dataset's target "
                          f"'{ds.manifest['target']['kind']}' has no contour")
+    from vsreplay.dataset import validate_dataset
+
+    try:
+        validate_dataset(ds)  # its truth is what the errors are measured against
+    except DatasetError as e:
+        raise InputError(f"replay run {run_dir}: its dataset does not validate: {e}") \
+            from None
     return ds
 
 
@@ -622,12 +629,18 @@ def fit_error_model(run_dir, basis="projective"):
     lost, init = run_frame_masks(df)
     tracked, _ = _frame_states(lost, init)
 
+    reach = 10.0 * float(np.hypot(ds.camera.width, ds.camera.height))  # px
+
     def frames():
         for i, k in enumerate(np.flatnonzero(tracked)):
             if i % 32 == 31:
                 release_pages(uv, tracked_px)
-            true_px = np.array(uv[k])
-            yield true_px, np.array(tracked_px[k]) - true_px
+            true_px, seen = np.array(uv[k]), np.array(tracked_px[k])
+            if not np.all(np.abs(seen) <= reach):  # NaN, inf or absurd: not what was scored
+                raise InputError(f"replay run {run_dir}: contours.npy: frame {k} is tracked "
+                                 f"(frames.parquet) but its contour is not finite or lies "
+                                 f"more than {reach:.0f} px from the image")
+            yield true_px, seen - true_px
 
     reinit = not str(run.get("protocol", {}).get("reinit", "")).startswith("none")
     return _fit(frames(), lost, init, basis, f"replay run {run_dir}", reinit=reinit,

@@ -48,6 +48,7 @@ from vsreplay.features.pose import (
 )
 from vsreplay.features.stereo import disparity_features, disparity_interaction_matrix
 from vsreplay.geometry.homography import decompose_homography
+from vsreplay.servo.catalogue import LAW_INFO
 
 INTERACTIONS = ("current", "desired", "mean")
 
@@ -90,6 +91,9 @@ class Law:
     interaction : callable ``(meas, s, ctx) -> L`` (k, 6)
     units : str
         Units of the features, for reports.
+    feature_names : tuple of str
+        The features' names, for reports; with ``per_point`` those of one point, numbered
+        for each (``x1, y1, x2, y2, ...``).
     """
 
     name: str
@@ -102,6 +106,15 @@ class Law:
     units: str
     prepare: Callable | None = None
     error: Callable | None = None
+    feature_names: tuple = ()
+    per_point: bool = False
+
+    def names_for(self, k):
+        """The names of ``k`` features of this law (``e0, e1, ...`` where it has none)."""
+        names = list(self.feature_names)
+        if self.per_point and names and k % len(names) == 0:
+            names = [f"{n}{i + 1}" for i in range(k // len(names)) for n in names]
+        return names if len(names) == k else [f"e{i}" for i in range(k)]
 
     def error_of(self, s, s_star):
         """``e = s - s*`` (or the law's own difference, e.g. an angle wrapped)."""
@@ -348,43 +361,30 @@ def register(law):
     return law
 
 
-register(Law("ibvs", "classic IBVS on the image points (x, y)",
-             "Chaumette & Hutchinson 2006; Cervera et al. Sec. 1", "points", "current",
-             _ibvs_features, _ibvs_interaction, "normalised image coordinates"))
-register(Law("hybrid", "normalised area and centroid (s_x, s_y, s_a) for translation, θu from "
-             "the homography for rotation", "Li, Chaumette & Tahri Eq. 16-17", "planar",
-             "desired", _hybrid_features, _hybrid_interaction, "m, m, m, rad",
-             prepare=_planar_constants))
-register(Law("2half-d", "2½-D: a reference point (x, y), log(Z/Z*) and θu from the "
-             "homography", "Malis, Chaumette & Boudet 1999", "planar", "current",
-             _twohalf_features, _twohalf_interaction, "1, 1, 1, rad",
-             prepare=_planar_constants))
+def _law(name, features, interaction, default_interaction, units, **kw):
+    """Register law ``name``: its needs, description, reference and feature names are
+    :data:`vsreplay.servo.catalogue.LAW_INFO`'s (what ``servo list`` shows), its numerics
+    these."""
+    needs, description, reference, names, per_point = LAW_INFO[name]
+    return register(Law(name=name, description=description, reference=reference,
+                        needs=needs, default_interaction=default_interaction,
+                        features=features, interaction=interaction, units=units,
+                        feature_names=names, per_point=per_point, **kw))
 
-register(Law("points-depth", "image points with their depth, (u Z, v Z, Z) = A p per point",
-             "Cervera et al. Sec. 2.1, Eq. 4-6", "points", "current", _depth_features,
-             _depth_interaction, "px m, px m, m"))
-register(Law("disparity", "stereo points ((u_l + u_r)/d, (v_l + v_r)/d, 1/d) of a parallel rig",
-             "Cervera et al. Sec. 2.2, Eq. 12-15 (L of the left camera)", "stereo", "current",
-             _disparity_features, _disparity_interaction, "1, 1, 1/px"))
-register(Law("points3d", "3-D points in the camera frame (PnP pose, or stereo triangulation)",
-             "Cervera et al. Sec. 2.3, Eq. 16-20", "points", "current", _points3d_features,
-             _points3d_interaction, "m"))
-register(Law("pose-fp", "the object's pose in the frame F_p: its centroid and uθ of dRoᵀ cRo",
-             "Cervera et al. Sec. 3, Eq. 21-32", "points", "current", _pose_fp_features,
-             _pose_fp_interaction, "m, rad"))
-register(Law("pbvs", "classic PBVS: the camera's position in the desired frame c*t_c and θu "
-             "of c*R_c (a straight camera path)", "Cervera et al. Eq. 29; Chaumette & "
-             "Hutchinson 2006", "points", "current", *_PBVS, "m, rad"))
-register(Law("pbvs-cto", "classic PBVS: the object's position in the camera frame c t_o and "
-             "θu of c*R_c (a straight image path of the object's origin)",
-             "Cervera et al. Eq. 29; Chaumette & Hutchinson 2006", "points", "current",
-             *_PBVS_CTO, "m, rad"))
-register(Law("moments", "image moments: x_n, y_n, a_n, the invariants c1 = I1/I2 and "
-             "c2 = I3/I4 (a symmetric desired view: S_x, S_y) for ω_x, ω_y, and the "
-             "orientation α (modulo π with S_x, S_y) for ω_z",
-             "Tahri & Chaumette 2003; 2005 (S_x, S_y); Chaumette 2004 (moment interaction "
-             "matrix)", "planar", "desired", _invariant_features, _invariant_interaction,
-             "m, m, m, 1, 1, rad", prepare=_moment_constants, error=_invariant_error))
+
+_law("ibvs", _ibvs_features, _ibvs_interaction, "current", "normalised image coordinates")
+_law("hybrid", _hybrid_features, _hybrid_interaction, "desired", "m, m, m, rad",
+     prepare=_planar_constants)
+_law("2half-d", _twohalf_features, _twohalf_interaction, "current", "1, 1, 1, rad",
+     prepare=_planar_constants)
+_law("points-depth", _depth_features, _depth_interaction, "current", "px m, px m, m")
+_law("disparity", _disparity_features, _disparity_interaction, "current", "1, 1, 1/px")
+_law("points3d", _points3d_features, _points3d_interaction, "current", "m")
+_law("pose-fp", _pose_fp_features, _pose_fp_interaction, "current", "m, rad")
+_law("pbvs", *_PBVS, "current", "m, rad")
+_law("pbvs-cto", *_PBVS_CTO, "current", "m, rad")
+_law("moments", _invariant_features, _invariant_interaction, "desired",
+     "m, m, m, 1, 1, rad", prepare=_moment_constants, error=_invariant_error)
 
 
 def get_law(name):

@@ -16,6 +16,7 @@ import numpy as np
 
 from vsreplay.geometry import se3
 from vsreplay.geometry.homography import plane_homography_px
+from vsreplay.servo.catalogue import NOISE_MODELS
 
 PNP_SOLVERS = {"coplanar": "IPPE (cv2.SOLVEPNP_IPPE)", "general": "SQPnP (cv2.SOLVEPNP_SQPNP)"}
 
@@ -275,8 +276,3 @@ def noise_model(name, sigma_px=1.0, dropout=0.0):
     raise InputError(f"noise model {name!r}: no such model; known: {', '.join(NOISE_MODELS)}")
 
 
-NOISE_MODELS = {
-    "cervera": "uniform ±1 px on u and ±2 px on v, rounded to whole pixels (Cervera et al.)",
-    "gaussian": "Gaussian with sigma_px on u and v (and an optional dropout rate)",
-    "dropout": "each point or outline sample missing with probability dropout (default 0.1)",
-}

@@ -20,15 +20,10 @@ from scipy.spatial.transform import Rotation
 
 from vsreplay.errors import InputError
 from vsreplay.geometry import _check, se3
+from vsreplay.servo.catalogue import ROBOTS
 from vsreplay.servo.kinematics import damped_least_squares, limit_margins, manipulability_of
 
 URDF_DIR = Path(__file__).parent / "urdf"
-
-ROBOTS = {
-    "gantry": "6-axis Cartesian gantry after IRISA's Afma6 (ViSP vpAfma6): "
-              "3 prismatic axes and a 3-revolute wrist",
-    "arm": "Mitsubishi PA-10-6C: 6 revolute joints, links 317/450/480/70 mm",
-}
 
 # Default hand-eye of each named robot: optical axis along the flange z (the last joint's
 # axis), camera centre 6 cm off that axis along the flange y and some cm in front of the
@@ -352,10 +347,20 @@ def _parse_urdf(path):
     """Pinocchio model of a URDF file, or InputError naming the file."""
     if not path.is_file():
         raise InputError(f"{path}: no such URDF file")
+    from vsreplay import limits
+    from vsreplay.fileio import read_bounded
+
+    data = read_bounded(path, "URDF file", limits.MAX_URDF_BYTES)
     try:  # malformed XML: report it here rather than through urdfdom's console output
-        ElementTree.parse(path)
+        root = ElementTree.fromstring(data)
     except ElementTree.ParseError as exc:
         raise InputError(f"{path}: not a valid URDF file (XML: {exc})") from None
+    # bounded before Pinocchio parses it: urdfdom recurses along the chain (a 10,000-link
+    # chain overflows its stack) and takes minutes on a huge file
+    n_links, n_joints = len(root.findall("link")), len(root.findall("joint"))
+    if max(n_links, n_joints) > limits.MAX_URDF_LINKS:
+        raise InputError(f"{path}: {n_links} links and {n_joints} joints; the limit is "
+                         f"{limits.MAX_URDF_LINKS} of each")
     with _captured_stderr() as said:  # urdfdom prints its complaints on fd 2
         try:
             model = pin.buildModelFromUrdf(str(path))

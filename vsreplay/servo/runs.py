@@ -21,25 +21,11 @@ import pandas as pd
 
 import vsreplay
 from vsreplay.errors import InputError
-from vsreplay.fileio import folder_document, read_document
+from vsreplay.fileio import folder_document, read_document, read_parquet
 from vsreplay.outputs import AtomicDir, json_text, replace_if
 from vsreplay.servo import laws, measure, metrics, twin
 from vsreplay.servo import spec as servo_spec
 from vsreplay.servo.scene import scene_from_spec
-
-SOURCES = {"truth": "exact features from the twin's pose",
-           "noise:NAME": "a noise model on the image measurements, the geometry re-estimated "
-                         "from them (PnP, triangulation, homography); see the noise models",
-           "rendered[:TRACKER]": "each step rendered from the twin's pose (the synth scene: "
-                                 "clutter, shadows, occluders, noise) and measured by a "
-                                 "tracker (any of 'vsreplay trackers', a plug-in or "
-                                 "trax:NAME; default seed, dots for point targets); the "
-                                 "frames are saved as a dataset in the run folder",
-           "replay:RUN_DIR": "the errors of a replay run (a score run folder of a tracker "
-                             "on a dataset of the same target): an error model fitted to "
-                             "them (bias, covariance and lag-1 autocorrelation of the "
-                             "contour error's perspective components, lost spells) applied "
-                             "to the true features; its parameters go to run.json"}
 
 
 def replay_run_dir(source):
@@ -173,6 +159,7 @@ def run_spec(spec, base_dir=".", frames_dir=None, progress=None):
     summary = metrics.servo_summary(result, scene.desired_cam2world)
     info = {"law": {"name": law.name, "description": law.description,
                     "reference": law.reference, "units": law.units,
+                    "features": law.names_for(len(result.s_star)),
                     "interaction": cfg.interaction or law.default_interaction},
             "source": source.name, "pnp": measure.PNP_SOLVERS["coplanar" if
                                                               scene.points_coplanar else "general"],
@@ -296,8 +283,4 @@ def read_servo_run(path):
         raise InputError(f"{path}: not a vsreplay servo run folder (run.json of kind 'servo', "
                          f"steps.parquet)")
     run = read_document(path / "run.json", "run.json")
-    try:
-        return run, pd.read_parquet(path / "steps.parquet")
-    except Exception as e:  # pyarrow raises many types for a damaged file
-        raise InputError(f"{path / 'steps.parquet'}: cannot read: "
-                         f"{str(e).splitlines()[0][:200]}") from None
+    return run, read_parquet(path / "steps.parquet", "the per-step table")

@@ -14,6 +14,7 @@ import numpy as np
 from pydantic import Field, ValidationError
 
 from vsreplay.errors import SpecError
+from vsreplay.servo.catalogue import servo_catalogue_dir
 from vsreplay.synth.spec import Pose, _format_error, _Model, apply_overrides, parse_override
 from vsreplay.synth.spec import read_spec_data as _read_toml
 
@@ -84,18 +85,6 @@ def parse_servo_spec(data, source="<servo spec>"):
         raise SpecError(_format_error(err, source)) from None
 
 
-def servo_catalogue_dir():
-    """Folder of the named servo scenarios: ``<catalogue>/servo``."""
-    from vsreplay.synth.scenarios import catalogue_dir
-
-    return catalogue_dir() / "servo"
-
-
-def list_servo_scenarios():
-    """Named servo scenarios as ``(name, description, path)``, sorted by name."""
-    root = servo_catalogue_dir()
-    return [(p.stem, str(_read_toml(p).get("description", "")), p)
-            for p in sorted(root.glob("*.toml"))]
 
 
 def load_servo_spec(name_or_path, overrides=(), law=None):

@@ -46,7 +46,7 @@ def spec_hash(spec):
     return hashlib.sha256(json.dumps(spec.resolved(), sort_keys=True).encode()).hexdigest()[:20]
 
 
-def plan_sweep(spec, base_dir):
+def plan_sweep(spec, base_dir, allow_outside=False):
     """The jobs of a sweep: one dict per sequence (see :func:`units.run_sequence`).
 
     Raises
@@ -65,7 +65,7 @@ def plan_sweep(spec, base_dir):
     for labels, values, seed in combinations(spec):
         synth, path = sequence_spec(spec, base_dir, values, seed)
         data = synth.resolved()
-        files = _file_inputs(synth, path)
+        files = _file_inputs(synth, path, allow_outside)
         rkey = units.render_key({"spec": data, "files": files} if files else data, info)
         servo = []
         for law in spec.laws:
@@ -86,6 +86,7 @@ def plan_sweep(spec, base_dir):
                      "trackers": list(spec.trackers), "tracker_plan": trackers,
                      "labels": labels, "seed": int(seed),
                      "fail_px": spec.fail_px, "frames": synth.frames, "servo": servo,
+                     "allow_outside": bool(allow_outside),
                      "pixels": synth.camera.width * synth.camera.height})
     keys = [j["render_key"] for j in jobs]
     if len(set(keys)) != len(keys):
@@ -94,14 +95,16 @@ def plan_sweep(spec, base_dir):
     return jobs
 
 
-def _file_inputs(synth, path):
-    """sha256 of the files a sequence's spec reads besides itself (a TUM trajectory)."""
-    from vsreplay.fileio import sha256_file
+def _file_inputs(synth, path, allow_outside=False):
+    """sha256 of the files a sequence's spec reads besides itself (a TUM trajectory: beside
+    the spec, as generate reads it, unless ``allow_outside``)."""
+    from vsreplay.fileio import read_bounded, sha256_bytes
+    from vsreplay.synth.session import spec_file
 
     tr = synth.trajectory
     if getattr(tr, "path", None):
-        p = Path(tr.path) if Path(tr.path).is_absolute() else path.parent / tr.path
-        return {"trajectory.path": sha256_file(p)}
+        p = spec_file(tr.path, path.parent, allow_outside, "trajectory.path")
+        return {"trajectory.path": sha256_bytes(read_bounded(p, "TUM trajectory"))}
     return {}
 
 
@@ -177,13 +180,64 @@ def _local(jobs, root, workers, done):
         done(job, units.failed_rows(job, "worker died twice"))
 
 
+#: The largest first message a Dask scheduler's handshake may be, bytes (it is ~60).
+_HANDSHAKE_MAX = 1 << 16
+
+
+def _recv_exactly(sock, n):
+    data = b""
+    while len(data) < n:
+        chunk = sock.recv(n - len(data))
+        if not chunk:
+            break
+        data += chunk
+    return data
+
+
+def probe_scheduler(address, timeout_s=SCHEDULER_TIMEOUT_S):
+    """InputError unless ``tcp://host:port`` answers as a Dask scheduler does: on accepting a
+    connection it sends its handshake at once (an 8-byte little-endian length, then frames
+    holding ``compression`` and ``pickle-protocol``). Checked with a plain socket before a
+    Client reads anything: a Client reads another server's first bytes (an HTTP or SSH
+    banner) as frame lengths and tries to allocate exabytes, or waits forever on a server
+    that says nothing. Other schemes (``tls://``) are left to the Client."""
+    import socket
+    import struct
+
+    scheme, sep, rest = address.partition("://")
+    if (scheme if sep else "tcp") != "tcp":
+        return
+    host, _, port = (rest if sep else address).rpartition(":")
+    try:
+        port = int(port)
+    except ValueError:
+        raise InputError(f"--scheduler {address}: expected tcp://HOST:PORT") from None
+    host = host.strip("[]") or "127.0.0.1"
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s) as sock:
+            sock.settimeout(min(timeout_s, 3.0))
+            head = _recv_exactly(sock, 8)
+            size = struct.unpack("<Q", head)[0] if len(head) == 8 else None
+            body = _recv_exactly(sock, size) if size and size <= _HANDSHAKE_MAX else b""
+    except TimeoutError:
+        raise InputError(f"--scheduler {address}: sent no Dask handshake within "
+                         f"{min(timeout_s, 3.0):g} s of connecting: not a Dask scheduler "
+                         f"(an HTTP server?)") from None
+    except OSError as e:
+        raise InputError(f"--scheduler {address}: cannot connect: {e.strerror or e}") from None
+    if b"pickle-protocol" not in body and b"compression" not in body:
+        raise InputError(f"--scheduler {address}: answered {head[:16]!r}..., not a Dask "
+                         f"scheduler's handshake")
+
+
 def connect(address, timeout_s=SCHEDULER_TIMEOUT_S):
-    """A Dask ``distributed.Client`` of the scheduler at ``address``; InputError when it
-    does not answer within ``timeout_s``."""
+    """A Dask ``distributed.Client`` of the scheduler at ``address``; InputError when it is
+    not a Dask scheduler or does not answer within ``timeout_s``."""
     try:
         from distributed import Client
     except ImportError:  # pragma: no cover
         raise InputError("--scheduler: Dask distributed is not installed") from None
+    probe_scheduler(address, timeout_s)
     try:
         return Client(address, timeout=f"{timeout_s}s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as e:
@@ -208,7 +262,7 @@ def _dask(jobs, root, client, done):
 
 
 def run_sweep(spec, base_dir, out_dir, *, workers=1, scheduler=None, progress=None,
-              inputs=()):
+              inputs=(), allow_outside=False):
     """Run a sweep into ``out_dir`` (resuming it) and write its results.
 
     Parameters
@@ -225,18 +279,28 @@ def run_sweep(spec, base_dir, out_dir, *, workers=1, scheduler=None, progress=No
         Called with the rows of each finished sequence.
     inputs : iterable of Path
         Files read (the sweep spec).
+    allow_outside : bool
+        Let the sequences' specs read files outside their folders.
 
     Returns
     -------
     dict
         The content of ``sweep.json``.
     """
-    jobs = plan_sweep(spec, base_dir)
+    from vsreplay.outputs import DestinationLock
+
+    jobs = plan_sweep(spec, base_dir, allow_outside)
     check_sweep_destination(out_dir, spec, inputs)
+    # one sweep at a time in a folder: a second one fails now (its units would find this
+    # one's locked and fail, and its results replace these)
+    with DestinationLock(out_dir, "sweep folder"):
+        return _run_locked(spec, base_dir, Path(out_dir), jobs, workers, scheduler, progress)
+
+
+def _run_locked(spec, base_dir, out, jobs, workers, scheduler, progress):
     client = None
     if scheduler is not None:
         client = connect(scheduler) if isinstance(scheduler, str) else scheduler
-    out = Path(out_dir)
     (out / "units").mkdir(parents=True, exist_ok=True)
     (out / MARKER).write_text(spec_hash(spec) + "\n")
     rows = []
@@ -327,5 +391,7 @@ def read_sweep(path):
     if not is_sweep(path):
         raise InputError(f"{path}: not a finished vsreplay sweep folder (sweep.json of kind "
                          f"'sweep', results.parquet)")
-    return read_document(path / "sweep.json", "sweep.json"), pd.read_parquet(
-        path / "results.parquet")
+    from vsreplay.fileio import read_parquet
+
+    return read_document(path / "sweep.json", "sweep.json"), read_parquet(
+        path / "results.parquet", "the sweep's results")

@@ -187,33 +187,51 @@ def combinations(spec):
         unknown axis or label, or more than :data:`MAX_SWEEP_SEQUENCES` sequences.
     """
     import itertools
+    import math
 
     axes = spec.axes
     grids = [list(zip(a.resolved_labels(), a.resolved_values(), strict=True)) for a in axes]
+    entries = _subset_indices(spec, axes) if spec.subset is not None else [{}]
+    # counted before anything is built: a product of 10^9 is refused at once
+    count = sum(math.prod(1 if i in e else len(g) for i, g in enumerate(grids))
+                for e in entries) * len(spec.seeds)
+    if count > MAX_SWEEP_SEQUENCES:
+        raise SpecError(f"sweep '{spec.name}': {count} sequences, more than the limit "
+                        f"{MAX_SWEEP_SEQUENCES}")
+    chosen = set()
+    for e in entries:
+        ranges = [[e[i]] if i in e else range(len(g)) for i, g in enumerate(grids)]
+        chosen.update(itertools.product(*ranges))
     combos = []
-    for picks in itertools.product(*grids):
+    for idx in sorted(chosen):  # the product's order
+        picks = [g[j] for g, j in zip(grids, idx, strict=True)]
         labels = {a.label: lab for a, (lab, _) in zip(axes, picks, strict=True)}
         values = {a.path: val for a, (_, val) in zip(axes, picks, strict=True)}
         combos.append((labels, values))
-    if spec.subset is not None:
-        known = {a.label: a.resolved_labels() for a in axes}
-        for i, entry in enumerate(spec.subset):
-            for k, v in entry.items():
-                if k not in known:
-                    raise SpecError(f"subset.{i}: no axis named {k!r}; axes: "
-                                    f"{', '.join(known) or 'none'}")
-                if v not in known[k]:
-                    raise SpecError(f"subset.{i}.{k}: {v!r} is not one of the axis's labels "
-                                    f"{known[k]}")
-        combos = [c for c in combos if any(all(c[0][k] == v for k, v in e.items())
-                                           for e in spec.subset)]
     out = [(labels, values, seed) for labels, values in combos for seed in spec.seeds]
     if not out:
         raise SpecError(f"sweep '{spec.name}': the plan is empty (no combination of the axes "
                         f"matches 'subset')")
-    if len(out) > MAX_SWEEP_SEQUENCES:
-        raise SpecError(f"sweep '{spec.name}': {len(out)} sequences, more than the limit "
-                        f"{MAX_SWEEP_SEQUENCES}")
+    return out
+
+
+def _subset_indices(spec, axes):
+    """Each ``subset`` entry as {axis position: label position}; SpecError naming the entry
+    for an unknown axis or label."""
+    known = {a.label: a.resolved_labels() for a in axes}
+    position = {a.label: i for i, a in enumerate(axes)}
+    out = []
+    for i, entry in enumerate(spec.subset):
+        picked = {}
+        for k, v in entry.items():
+            if k not in known:
+                raise SpecError(f"subset.{i}: no axis named {k!r}; axes: "
+                                f"{', '.join(known) or 'none'}")
+            if v not in known[k]:
+                raise SpecError(f"subset.{i}.{k}: {v!r} is not one of the axis's labels "
+                                f"{known[k]}")
+            picked[position[k]] = known[k].index(v)
+        out.append(picked)
     return out
 
 

@@ -151,7 +151,8 @@ def _render(job, root):
         return path, "reused", 0.0
     t0 = time.perf_counter()
     spec = parse_spec(job["spec"], source=f"sweep sequence {job['render_key']}")
-    generate(spec, path, base_dir=job.get("base_dir"), force=path.exists())
+    generate(spec, path, base_dir=job.get("base_dir"), force=path.exists(),
+             allow_outside=job.get("allow_outside", False))
     return path, "computed", time.perf_counter() - t0
 
 

@@ -4,7 +4,6 @@ import os
 from pathlib import Path
 
 from vsreplay.errors import SpecError
-from vsreplay.synth.spec import load_spec, read_spec_data
 
 
 def catalogue_dir():
@@ -26,6 +25,8 @@ def list_scenarios():
     if not root.is_dir():
         raise SpecError(f"{root}: the scenario catalogue is missing (set VSREPLAY_DATASETS "
                         f"to a folder of scenario TOML files)")
+    from vsreplay.synth.spec import read_spec_data
+
     out = []
     for p in sorted(root.glob("*.toml")):
         data = read_spec_data(p)
@@ -57,6 +58,8 @@ def load_scenario(name_or_path, overrides=()):
     path : Path
         The spec file (its folder is the base of relative file references).
     """
+    from vsreplay.synth.spec import load_spec
+
     path = resolve(name_or_path)
     spec = load_spec(path, overrides)
     if spec.name != path.stem and path.parent == catalogue_dir():

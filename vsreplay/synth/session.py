@@ -56,6 +56,22 @@ def pose_from_spec(p):
     return se3.look_at(p.t_m, p.look_at_m, np.deg2rad(p.roll_deg))
 
 
+def spec_file(name, base_dir=None, allow_outside=False, field="file"):
+    """The path of a file a spec names in ``field``, relative to the spec's folder
+    ``base_dir``; SpecError when it lies outside that folder, unless ``allow_outside``
+    (``--allow-outside-files``)."""
+    path = Path(name)
+    if not path.is_absolute() and base_dir is not None:
+        path = Path(base_dir) / path
+    if base_dir is not None and not allow_outside:
+        root = Path(base_dir).resolve()
+        if root not in path.resolve().parents:
+            raise SpecError(f"{field} {name!r}: outside the spec's folder {root}; a spec "
+                            f"reads files beside it only (pass --allow-outside-files to "
+                            f"read it anyway)")
+    return path
+
+
 def trajectory_from_spec(spec, base_dir=None, allow_outside=False):
     """The camera trajectory and desired pose of a spec.
 
@@ -96,15 +112,7 @@ def trajectory_from_spec(spec, base_dir=None, allow_outside=False):
                                        tr.bandwidth_hz, child_rng(spec.seed, "trajectory"))
         desired = pose_from_spec(tr.desired) if tr.desired else center
     else:
-        path = Path(tr.path)
-        if not path.is_absolute() and base_dir is not None:
-            path = Path(base_dir) / path
-        if base_dir is not None and not allow_outside:
-            root = Path(base_dir).resolve()
-            if root not in path.resolve().parents:
-                raise SpecError(f"trajectory.path {tr.path!r}: outside the spec's folder "
-                                f"{root}; a spec reads files beside it only (pass "
-                                f"--allow-outside-files to read it anyway)")
+        path = spec_file(tr.path, base_dir, allow_outside, "trajectory.path")
         times, poses = trajectory.read_tum(path)
         traj = trajectory.Sampled(times - times[0], poses)
         desired = pose_from_spec(tr.desired) if tr.desired else poses[0]

@@ -479,12 +479,22 @@ def parse_override(text):
     """
     key, sep, value = text.partition("=")
     key = key.strip()
+    shown = text if len(text) <= 80 else text[:77] + "..."
     if not sep or not key or any(not p for p in key.split(".")):
-        raise SpecError(f"--set {text!r}: expected KEY.PATH=VALUE")
+        raise SpecError(f"--set {shown!r}: expected KEY.PATH=VALUE")
+    if key.count(".") >= limits.MAX_NESTING:
+        raise SpecError(f"--set {shown!r}: a key path of {key.count('.') + 1} parts; the "
+                        f"limit is {limits.MAX_NESTING}")
     try:
         parsed = tomllib.loads(f"v = {value}")["v"]
     except tomllib.TOMLDecodeError:
         parsed = value
+    except RecursionError:
+        raise SpecError(f"--set {shown!r}: a value nested deeper than Python can parse") \
+            from None
+    if nesting_depth(parsed) > limits.MAX_NESTING:
+        raise SpecError(f"--set {shown!r}: a value nested deeper than {limits.MAX_NESTING} "
+                        f"levels")
     return key.split("."), parsed
 
 
