@@ -585,6 +585,8 @@ def cmd_sweep(args):
             labels = ", ".join(f"{k}={v}" for k, v in j["labels"].items())
             print(f"  {j['render_key']}  seed {j['seed']}  {labels}  -> "
                   f"{', '.join([*j['trackers'], *(s['law'] for s in j['servo'])])}")
+        if args.scheduler:
+            _print_workers(args.scheduler, jobs, out)
         return
     with tqdm(total=len(jobs), desc=f"sweep {spec.name}", unit="sequence",
               disable=True if args.quiet else None, file=sys.stderr) as bar:
@@ -608,6 +610,23 @@ def _export_vot(args):
     for name, frames in export_vot(datasets, out, replace=args.force):
         print(f"vot {name}: {frames} frames -> {out / name}")
     print(f"VOT dataset: {out} (list.txt)")
+
+
+def _print_workers(address, jobs, out):
+    """The workers the scheduler sees and whether each can run this sweep."""
+    from vsreplay.sweeps.run import cluster_workers, connect
+
+    client = connect(address)
+    try:
+        root = (out / "units") if (out / ".vsreplay-sweep").is_file() else None
+        workers = cluster_workers(client, jobs[0]["versions"] if jobs else None, root)
+    finally:
+        client.close()
+    print(f"the scheduler sees {len(workers)} worker{'s' if len(workers) != 1 else ''}:")
+    for name, addr, problem in workers:
+        if root is None and problem and problem.startswith("does not see"):
+            problem = None  # (no sweep folder yet: the run checks it)
+        print(f"  {name}  {addr}  {problem or 'ready'}")
 
 
 def cmd_export(args):

@@ -201,6 +201,25 @@ class DestinationLock:
         return False
 
 
+def wait_unlocked(dest, timeout_s, poll_s=0.25):
+    """Wait until no process holds ``dest``'s :class:`DestinationLock` (a writer of another
+    run finishing its unit); False if one still does after ``timeout_s``."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    lock = DestinationLock(dest)
+    while True:
+        try:
+            lock.acquire()
+        except InputError:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(poll_s)
+            continue
+        lock.release()
+        return True
+
+
 _libc = ctypes.CDLL(None, use_errno=True)
 _renameat2 = getattr(_libc, "renameat2", None)
 _AT_FDCWD, _RENAME_NOREPLACE = -100, 1

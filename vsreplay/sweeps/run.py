@@ -86,7 +86,7 @@ def plan_sweep(spec, base_dir, allow_outside=False):
                      "trackers": list(spec.trackers), "tracker_plan": trackers,
                      "labels": labels, "seed": int(seed),
                      "fail_px": spec.fail_px, "frames": synth.frames, "servo": servo,
-                     "allow_outside": bool(allow_outside),
+                     "allow_outside": bool(allow_outside), "versions": info,
                      "pixels": synth.camera.width * synth.camera.height})
     keys = [j["render_key"] for j in jobs]
     if len(set(keys)) != len(keys):
@@ -245,12 +245,49 @@ def connect(address, timeout_s=SCHEDULER_TIMEOUT_S):
                          f"({type(e).__name__}: {str(e).splitlines()[0][:160]})") from None
 
 
+def cluster_workers(client, versions=None, root=None):
+    """The scheduler's workers: ``[(name, address, problem or None)]``, each asked (with
+    ``versions`` and ``root``) whether it can run the sweep's units (see
+    :func:`units.worker_problem`); a worker that cannot even import vsreplay says so."""
+    info = client.scheduler_info()["workers"]
+    problems = {}
+    if versions is not None:
+        try:
+            problems = client.run(units.worker_problem, versions, str(root), on_error="return")
+        except Exception as e:  # the call itself failed: on every worker
+            problems = {a: f"cannot run vsreplay: {type(e).__name__}: {e}" for a in info}
+    out = []
+    for address, w in sorted(info.items(), key=lambda kv: str(kv[1].get("name"))):
+        p = problems.get(address)
+        if isinstance(p, BaseException):
+            p = f"cannot run vsreplay ({type(p).__name__}: {str(p)[:120]})"
+        out.append((str(w.get("name", address)), address, p))
+    return out
+
+
+def _check_workers(client, jobs, root):
+    """InputError naming every worker that cannot run the sweep (other versions, no shared
+    sweep folder), before any unit is sent."""
+    if not jobs:
+        return
+    workers = cluster_workers(client, jobs[0]["versions"], root)
+    if not workers:
+        raise InputError("--scheduler: the scheduler has no workers; start some (dask "
+                         "worker ADDRESS) and run the sweep again")
+    bad = [f"worker {name} ({address}) {p}" for name, address, p in workers if p]
+    if bad:
+        raise InputError("--scheduler: " + "; ".join(bad))
+
+
 def _dask(jobs, root, client, done):
     from distributed import as_completed
 
+    _check_workers(client, jobs, root)
     futs = {client.submit(units.run_sequence, j, str(root), pure=False, retries=1,
                           key=f"vsreplay-sequence-{j['render_key']}"): j for j in jobs}
-    for fut in as_completed(list(futs)):
+    # (the loop of this client: as_completed looks for a default client otherwise, and a
+    # client of the command line is not the default one)
+    for fut in as_completed(list(futs), loop=client.loop):
         job = futs[fut]
         try:
             done(job, fut.result())

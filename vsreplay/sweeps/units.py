@@ -22,6 +22,7 @@ message.
 import hashlib
 import json
 import os
+import socket
 import time
 from pathlib import Path
 
@@ -141,12 +142,53 @@ def _valid_run(path, dataset, tracker):
             Path(dataset) / "manifest.json")
 
 
+#: How long a unit waits for another process still writing it (an interrupted run's
+#: worker finishing), s; then it is a failed unit.
+WAIT_FOR_WRITER_S = 3600
+
+
+def _wait_for_writer(path):
+    """Wait while another process writes the unit at ``path`` (its lock): then its output
+    is there to reuse, or this unit computes it."""
+    from vsreplay.errors import InputError
+    from vsreplay.outputs import wait_unlocked
+
+    if not wait_unlocked(path, WAIT_FOR_WRITER_S):
+        raise InputError(f"{path}: still being written by another process after "
+                         f"{WAIT_FOR_WRITER_S} s")
+
+
+def worker_problem(planned, root):
+    """Why this process cannot run a sweep's units, or None: other versions of vsreplay,
+    Python or the packages that decide a unit's bytes than ``planned`` (:func:`versions`
+    where the sweep was planned), or no sweep folder at ``root`` (``--out/units``, with the
+    sweep's marker beside it: not on a shared file system)."""
+    mine = versions()
+    for part in ("packages", "dataset_format", "metric_spec"):
+        a, b = mine.get(part), planned.get(part)
+        if a == b:
+            continue
+        if isinstance(a, dict) and isinstance(b, dict):
+            k = next(k for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k))
+            return f"runs {k} {a.get(k)}; this sweep: {k} {b.get(k)}"
+        return f"runs {part} {a}; this sweep: {part} {b}"
+    if not (Path(root).is_dir() and (Path(root).parent / ".vsreplay-sweep").is_file()):
+        return (f"does not see the sweep folder {Path(root).parent} (the --out folder must "
+                f"be on a shared file system that every worker mounts at the same path)")
+    return None
+
+
+class WorkerRefused(RuntimeError):
+    """This worker cannot run the unit (see :func:`worker_problem`)."""
+
+
 def _render(job, root):
     """The dataset of a job's render unit: ``(path, "reused" | "computed", seconds)``."""
     from vsreplay.synth.generate import generate
     from vsreplay.synth.spec import parse_spec
 
     path = Path(root) / "datasets" / job["render_key"]
+    _wait_for_writer(path)
     if _valid_dataset(path):
         return path, "reused", 0.0
     t0 = time.perf_counter()
@@ -163,6 +205,7 @@ def _score(job, dataset, tracker, root):
 
     key = job["score_keys"][tracker]
     path = Path(root) / "runs" / key
+    _wait_for_writer(path)
     if _valid_run(path, dataset, job["tracker_plan"][tracker]["spec"]):
         return read_run(path)[0], "reused", 0.0
     t0 = time.perf_counter()
@@ -210,6 +253,7 @@ def _servo(job, trial, root):
     from vsreplay.servo.spec import parse_servo_spec
 
     path = Path(root) / "servo" / trial["key"]
+    _wait_for_writer(path)
     if is_servo_run(path):
         try:
             run, _ = read_servo_run(path)
@@ -267,6 +311,11 @@ def run_sequence(job, root):
         :data:`SERVO_METRICS`.
     """
     prepare_worker()
+    if "versions" in job:  # a unit on a worker that cannot run it fails here, not later
+        problem = worker_problem(job["versions"], root)
+        if problem is not None:
+            raise WorkerRefused(f"worker {socket.gethostname()} (pid {os.getpid()}) "
+                                f"{problem}")
     errors = Exception  # one unit's failure (cv2.error, a KeyError, ...) is its row
     rows = []
     if job["trackers"]:
