@@ -1,6 +1,6 @@
 """Servo steps per second on truth features, against a baseline measured in the same run.
 
-    .venv/bin/python bench/bench_servo.py [--rounds 5] [--batch 256]
+    .venv/bin/python bench/bench_servo.py [--rounds 5] [--batch 256] [--out DIR]
 
 Cases (ViSP's tutorial task: IBVS on 4 points at (±0.1, ±0.1, 0) m, cdMo (0, 0, 0.75) m,
 cMo (0.15, -0.1, 1) m with θu (10, -10, 50) deg, λ 0.5, dt 40 ms, L at the current value):
@@ -15,14 +15,18 @@ cMo (0.15, -0.1, 1) m with θu (10, -10, 50) deg, λ 0.5, dt 40 ms, L at the cur
 - batch: :func:`vsreplay.servo.batch.run_batch`, ``--batch`` trials from perturbed starts.
 
 Rounds alternate the cases (the load of this shared machine drifts within a run); each
-line prints steps/s and the ratio to the baseline of the same round.
+line prints steps/s and the ratio to the baseline of the same round. Writes
+docs/benchmarks/servo.md and servo.json (or into ``--out``).
 """
 
 import argparse
 import math
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+from provenance import write_tables
 
 from vsreplay.geometry import _check, se3
 from vsreplay.geometry.camera import PinholeCamera
@@ -128,6 +132,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--out", type=Path, help="where to write the tables (default "
+                    "docs/benchmarks)")
     args = ap.parse_args()
     try:
         case = gantry_case()
@@ -138,27 +144,56 @@ def main():
     if case is not None:
         twin_gantry(case)
     rows = {"baseline": [], "twin free": [], "twin gantry": [], "batch": []}
+    round_rows = []
     for k in range(args.rounds):
         rng = np.random.default_rng(k)
         line = []
-        b, _ = timed(baseline)
+        b, b_steps = timed(baseline)
         rows["baseline"].append(b)
+        round_rows.append({"round": k + 1, "case": "baseline", "sps": b, "ratio": 1.0,
+                           "steps": b_steps})
         for name, fn, a in (("twin free", twin_free, ()), ("twin gantry", twin_gantry, (case,)),
                             ("batch", batch, (args.batch, rng))):
             if name == "twin gantry" and case is None:
                 continue
             sps, steps = timed(fn, *a)
             rows[name].append(sps / b)
+            round_rows.append({"round": k + 1, "case": name, "sps": sps, "ratio": sps / b,
+                               "steps": steps})
             line.append(f"{name} {sps:9.0f} steps/s ({sps / b:5.2f}x, {steps} steps)")
-        print(f"round {k}: baseline {b:8.0f} steps/s | " + " | ".join(line))
+        print(f"round {k + 1}: baseline {b:8.0f} steps/s | " + " | ".join(line))
     print("median over rounds:")
-    print(f"  baseline     {np.median(rows['baseline']):9.0f} steps/s")
+    base = float(np.median(rows["baseline"]))
+    print(f"  baseline     {base:9.0f} steps/s")
+    medians = [{"case": "baseline", "sps": base, "ratio": 1.0}]
     for name in ("twin free", "twin gantry", "batch"):
         if rows[name]:
-            r = np.median(rows[name])
-            print(f"  {name:<12} {r * np.median(rows['baseline']):9.0f} steps/s "
+            r = float(np.median(rows[name]))
+            medians.append({"case": name, "sps": r * base, "ratio": r,
+                            "ratio_min": min(rows[name]), "ratio_max": max(rows[name])})
+            print(f"  {name:<12} {r * base:9.0f} steps/s "
                   f"({r:.2f}x the baseline, min-max {min(rows[name]):.2f}-"
                   f"{max(rows[name]):.2f})")
+    md = write_tables(
+        "servo", "Servo steps per second on truth features",
+        [(f"Median over {args.rounds} alternating rounds",
+          [("case", "case"), ("sps", "steps/s"), ("ratio", "ratio to the baseline (median)"),
+           ("ratio_min", "ratio, min"), ("ratio_max", "ratio, max")], medians),
+         ("Each round",
+          [("round", "round"), ("case", "case"), ("sps", "steps/s"),
+           ("ratio", "ratio to the round's baseline"), ("steps", "steps run")], round_rows)],
+        "python bench/bench_servo.py " + " ".join(sys.argv[1:]),
+        notes=["The task: ViSP's tutorial, IBVS on 4 points, λ 0.5, dt 40 ms, L at the current "
+               "value. The baseline is the task as a bare NumPy loop, measured in the same "
+               "round as each case; the median steps/s of a case is its median ratio times "
+               "the baseline's median.",
+               f"batch: {args.batch} trials from perturbed starts in one NumPy loop (free "
+               "camera, truth features); its steps/s counts the steps of all trials.",
+               "Goal: 20,000 steps/s for one trial."] +
+              ([] if case is not None else ["gantry: not measured (the robot could not be "
+                                            "loaded)."]),
+        out_dir=args.out)
+    print(f"tables: {md}")
 
 
 if __name__ == "__main__":

@@ -13,7 +13,10 @@ Prints, for one scenario at its size (default book-clutter-shadows, 640x480):
 - with ``--memory``: peak resident memory of whole ``vsreplay synth generate``
   runs of 100 and 1000 frames (goal: within 10 %).
 
-Usage: .venv/bin/python bench/bench_synth.py [--scenario NAME] [--frames N] [--memory]
+Writes docs/benchmarks/synth.md and synth.json (or into ``--out``).
+
+Usage: .venv/bin/python bench/bench_synth.py [--scenario NAME] [--frames N] [--repeat 3]
+                                             [--memory] [--out DIR]
 """
 
 import argparse
@@ -24,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from provenance import write_tables
 
 from vsreplay.outputs import interrupt_on_sigterm
 from vsreplay.synth.generate import generate
@@ -79,7 +83,10 @@ def main():
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--memory", action="store_true", help="also peak memory, 100 vs 1000 frames")
     ap.add_argument("--repeat", type=int, default=3, help="rounds of bare loop + generation")
+    ap.add_argument("--out", type=Path, help="where to write the tables (default "
+                    "docs/benchmarks)")
     args = ap.parse_args()
+    rounds, memory = [], []
     spec, _ = load_scenario(args.scenario, [f"frames={args.frames}"])
     print(f"scenario {spec.name}, {spec.camera.width}x{spec.camera.height}, "
           f"{args.frames} frames, shadows {spec.lighting.shadows}")
@@ -92,6 +99,9 @@ def main():
             after = bare_loop(spec, args.frames)
             bare = float(np.mean([before, after]))
             ratios.append(steady / bare)
+            rounds.append({"round": r + 1, "bare_before": before, "bare_after": after,
+                           "steady": steady, "end_to_end": args.frames / total,
+                           "ratio": steady / bare})
             print(f"round {r + 1}: bare {before:6.2f} / {after:6.2f} frames/s (before / after), "
                   f"generate {steady:6.2f} frames/s steady, {args.frames / total:6.2f} end to "
                   f"end; ratio {steady / bare:.3f}")
@@ -105,6 +115,38 @@ def main():
             print(f"peak RSS, 100 frames   {m100:7.1f} MiB")
             print(f"peak RSS, 1000 frames  {m1000:7.1f} MiB   ratio {m1000 / m100:.3f} "
                   f"(goal <= 1.10)")
+            memory = [{"frames": 100, "rss": m100, "ratio": 1.0},
+                      {"frames": 1000, "rss": m1000, "ratio": m1000 / m100}]
+    where = (f"{spec.name}, {spec.camera.width}x{spec.camera.height}, {args.frames} frames, "
+             f"shadows {spec.lighting.shadows}")
+    sections = [
+        (f"Each round: the bare render loop and the generation ({where})",
+         [("round", "round"), ("bare_before", "bare loop before (frames/s)"),
+          ("bare_after", "bare loop after (frames/s)"),
+          ("steady", "generate, steady state (frames/s)"),
+          ("end_to_end", "generate, end to end (frames/s)"),
+          ("ratio", "steady / mean bare")], rounds),
+        ("Summary",
+         [("what", "what"), ("value", "value")],
+         [{"what": f"generate / bare, median of {len(ratios)} rounds (goal >= 0.85)",
+           "value": float(np.median(ratios))},
+          {"what": "pyrender's stock colour + depth loop (frames/s, for reference)",
+           "value": stock}])]
+    if memory:
+        sections.append(("Peak resident memory of whole `vsreplay synth generate` runs "
+                         "(goal: 1000 frames within 10 % of 100)",
+                         [("frames", "frames"), ("rss", "peak RSS (MiB)"),
+                          ("ratio", "ratio to 100 frames")], memory))
+    md = write_tables(
+        "synth", "Dataset generation against the bare render loop", sections,
+        "python bench/bench_synth.py " + " ".join(sys.argv[1:]),
+        notes=["The bare loop: the warm renderer alone, colour only, at the same poses, "
+               "measured before and after each generation; the ratio uses their mean.",
+               "Steady state: from the first to the last frame written (planning, ground "
+               "truth, noise, PNG encoding and writing included); end to end adds start-up, "
+               "textures and the final hashing."],
+        out_dir=args.out)
+    print(f"tables: {md}")
 
 
 if __name__ == "__main__":

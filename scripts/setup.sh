@@ -10,7 +10,7 @@ say() { printf 'setup: %s\n' "$*" >&2; }
 
 # 1. Debian packages that the dependencies' wheels load from the system, found by
 #    setting up in a fresh Debian 12 root (scripts/fresh-machine.sh):
-#    - headless rendering (see README, "Rendering"): Mesa's EGL and llvmpipe;
+#    - headless rendering (see docs/rendering.md): Mesa's EGL and llvmpipe;
 #    - libgomp1: OpenMP, which the Pinocchio wheel (`pin`) links against.
 DEB_PACKAGES=(libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libgomp1)
 if command -v dpkg-query >/dev/null 2>&1; then

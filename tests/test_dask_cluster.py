@@ -149,8 +149,11 @@ def test_a_killed_worker_s_units_are_run_again_and_the_results_are_the_same(spec
     assert (out / "results.parquet").read_bytes() == \
         (root / "local" / "results.parquet").read_bytes()
     # each unit's folder was made once: 6 datasets, 12 runs, and nothing half-made visible
-    assert len(list((out / "units" / "datasets").iterdir())) == 6
-    assert len(list((out / "units" / "runs").iterdir())) == 12
+    for sub, n in (("datasets", 6), ("runs", 12)):
+        folder = out / "units" / sub
+        assert len([p for p in folder.iterdir() if not p.name.startswith(".")]) == n
+        assert len(list(folder.glob(".*.digest.json"))) == n  # each finished, once
+        assert list(folder.glob(".*.partial-*")) == []  # the killed worker's: cleared
 
 
 @pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGKILL])

@@ -15,6 +15,7 @@ a relative gate against a baseline scored on another dataset.
 import json
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -228,6 +229,11 @@ CASES = [  # id, argv (PORT:kind is a loopback server's port), message part
     ("replay-dataset-broken", ["servo", "book-hybrid", "--source",
                                "replay:broken-runs/broken-ds/klt"],
      "its dataset does not validate"),
+    ("export-dataset-that-does-not-validate", ["export", "broken-ds", "--out", "x"],
+     "frames/000003.png (frame 3): truncated"),
+    ("export-run-whose-dataset-does-not-validate", ["export", "broken-runs/broken-ds/klt",
+                                                    "--out", "x"],
+     "frames/000003.png (frame 3): truncated"),
     ("export-to-proc", ["export", "ds", "--out", "/proc/vsreplay-x"],
      "--out /proc/vsreplay-x: cannot create the folder"),
     ("report-sweep-not-parquet", ["report", "sweep", "--out", "r.html"],
@@ -269,21 +275,53 @@ def _argv(argv):
     return out
 
 
+# A fork of the test process would inherit its memory high-water mark (Linux folds the old
+# mm's peak into ``ru_maxrss`` at exec: every row read ~1.2 GB once pytest had grown), so
+# the CLI is forked from this small launcher, which reports its child's own peak.
+LAUNCHER = """
+import os, sys
+rss_path, argv = sys.argv[1], sys.argv[2:]
+pid = os.fork()
+if pid == 0:
+    os.execv(argv[0], argv)
+_, status, usage = os.wait4(pid, 0)
+with open(rss_path, "w") as f:
+    f.write(str(usage.ru_maxrss))
+sys.exit(os.waitstatus_to_exitcode(status))
+"""
+
+
 def _run(argv, cwd, err_path, timeout_s=60):
-    """Run the CLI as a new process: ``(exit status, seconds, peak RSS MB)``, the child's
-    own figures (``wait4``); killed after ``timeout_s``."""
+    """Run the CLI as a new process: ``(exit status, seconds, peak RSS MB)``."""
+    return _launch([sys.executable, "-m", "vsreplay.cli", *argv], cwd, err_path, timeout_s)
+
+
+def _launch(cmd, cwd, err_path, timeout_s=60):
+    """Run ``cmd``: ``(exit status, seconds, peak RSS MB)``, the child's own figures
+    (``wait4`` in a small launcher); its process group killed after ``timeout_s``."""
+    rss_path = err_path.with_name("rss_kb")
     with open(err_path, "wb") as err:
         t0 = time.monotonic()
-        proc = subprocess.Popen([sys.executable, "-m", "vsreplay.cli", *argv], cwd=cwd,
-                                stdout=subprocess.DEVNULL, stderr=err)
-        watchdog = threading.Timer(timeout_s, proc.kill)
+        proc = subprocess.Popen([sys.executable, "-c", LAUNCHER, str(rss_path), *cmd],
+                                cwd=cwd,
+                                stdout=subprocess.DEVNULL, stderr=err,
+                                start_new_session=True)
+        watchdog = threading.Timer(timeout_s, lambda: os.killpg(proc.pid, signal.SIGKILL))
         watchdog.start()
         try:
-            _, status, usage = os.wait4(proc.pid, 0)
+            rc = proc.wait()
         finally:
             watchdog.cancel()
-        proc.returncode = os.waitstatus_to_exitcode(status)  # reaped here, not by Popen
-    return proc.returncode, time.monotonic() - t0, usage.ru_maxrss / 1024
+    return rc, time.monotonic() - t0, int(rss_path.read_text()) / 1024
+
+
+def test_peak_rss_is_the_childs_own_not_the_test_process(tmp_path):
+    ballast = np.ones(400 * 2**20 // 8)  # 400 MB touched here, in the test process
+    child = "import numpy as np; a = np.ones(200 * 2**20 // 8)"  # 200 MB in the child
+    rc, _, rss_mb = _launch([sys.executable, "-c", child], tmp_path, tmp_path / "stderr")
+    assert rc == 0
+    assert 200 < rss_mb < 320, f"{rss_mb:.0f} MB"  # 200 MB array + interpreter and numpy
+    del ballast
 
 
 @pytest.mark.parametrize("argv, message", [c[1:] for c in CASES], ids=[c[0] for c in CASES])

@@ -22,6 +22,11 @@ SMALL = ["frames=12", "camera.width=160", "camera.height=120", "camera.fx=150.0"
          "camera.fy=150.0"]
 
 
+def _units(folder):
+    """The unit folders in ``folder`` (not their hidden digests, locks or partials)."""
+    return [p for p in folder.iterdir() if not p.name.startswith(".")]
+
+
 def small_spec(tmp_path, **changes):
     import tomllib
 
@@ -127,7 +132,8 @@ def test_the_local_pool_runs_every_unit(local_sweep):
     _, res = read_sweep(root / "local")
     assert len(res) == 54 and set(res["tracker"]) == {"seed", "ecc", "klt"}
     assert res["frames"].eq(12).all()
-    assert len(list((root / "local" / "units" / "datasets").iterdir())) == 18
+    assert len(_units(root / "local" / "units" / "datasets")) == 18
+    assert len(list((root / "local" / "units" / "datasets").glob(".*.digest.json"))) == 18
     stats = doc["statistics"]
     assert {m["tracker"] for m in stats["metrics"]} == {"seed", "ecc", "klt"}
     assert {p["b"] for p in stats["paired"]} == {"ecc", "klt"}
@@ -288,7 +294,7 @@ def test_a_failing_unit_is_recorded_and_the_sweep_goes_on(tmp_path, capsys):
     assert "behind the camera" in failure["message"]
     assert res.set_index("axis:look").loc["at", "frames"] == 4
     assert pd.isna(res.set_index("axis:look").loc["away", "frames"])
-    assert len(list((out / "units" / "datasets").iterdir())) == 1  # the good one only
+    assert len(_units(out / "units" / "datasets")) == 1  # the good one only
 
 
 @pytest.mark.parametrize("axis, message", [

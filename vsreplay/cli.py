@@ -151,6 +151,9 @@ def _parser():
                     "existing one of the same sweep is resumed")
     sw.add_argument("--dry-run", action="store_true", help="print the plan and its estimated "
                     "cost, run nothing")
+    sw.add_argument("--verify", action="store_true", help="check every finished unit of the "
+                    "--out folder against its digest, compute nothing (exit 1 if one "
+                    "changed or is missing)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.add_argument("--allow-outside-files", action="store_true", help="let the sequences' "
                     "specs read files (a TUM trajectory) outside their own folders")
@@ -280,16 +283,21 @@ def _write_sheet(ds, path):
 
 def cmd_demo(args):
     from vsreplay.dataset import dataset_summary, open_dataset, validate_dataset
+    from vsreplay.outputs import digest_problem, record_digest
     from vsreplay.reports.html import write_report
     from vsreplay.synth.scenarios import default_output_root, load_scenario
 
     spec, path = load_scenario(args.scenario, [f"frames={args.frames}"])
     out = args.out or default_output_root() / spec.name
-    if not args.force and _same_dataset(out, spec):
-        print(f"dataset: {out} exists, generated from the same spec (use --force to "
-              f"render it again)")
+    changed = _same_dataset(out, spec) and digest_problem(out)
+    if not args.force and _same_dataset(out, spec) and not changed:
+        print(f"dataset: {out} exists, generated from the same spec, its files as they "
+              f"were written (use --force to render it again)")
     else:
-        out = _generate(spec, path, out, force=args.force)
+        if changed:
+            print(f"dataset: {out} rendered again: {changed}")
+        out = _generate(spec, path, out, force=args.force or bool(changed))
+        record_digest(out)
     ds = open_dataset(out)
     validate_dataset(ds)
     runs_root = out.parent / "runs" if args.runs is None else args.runs
@@ -428,7 +436,7 @@ def _replay_recorder(ds, out, record):
         from vsreplay.reports.recording import record_replay_run
 
         record_replay_run(folder, folder / "recording.rrd", ds.path, check=False,
-                          name=Path(out).name)
+                          name=Path(out).name, validate=False)
     return hook
 
 
@@ -444,7 +452,7 @@ def _servo_recorder(out, record):
 
         frames = folder / "frames" if (folder / "frames" / "manifest.json").is_file() else None
         record_servo_run(folder, folder / "recording.rrd", frames, check=False,
-                         name=Path(out).name)
+                         name=Path(out).name, validate=False)
         servo_tum(folder, folder / "trajectory.tum", into_run=True)
     return hook
 
@@ -571,6 +579,8 @@ def cmd_sweep(args):
     from vsreplay.outputs import single_component
 
     out = args.out or Path("sweeps") / single_component(spec.name, "sweep name")
+    if args.verify:
+        return _verify_sweep(spec, base, out, args.allow_outside_files)
     jobs = plan_sweep(spec, base, args.allow_outside_files)
     check_sweep_destination(out, spec, [args.spec])
     plan = estimate(jobs)
@@ -596,6 +606,11 @@ def cmd_sweep(args):
     c = doc["counts"]
     print(f"sweep {spec.name}: {c.get('computed', 0)} computed, {c.get('reused', 0)} reused, "
           f"{c.get('failed', 0)} failed units in {doc['wall_time_s']:.1f} s -> {out}")
+    if c.get("recomputed"):
+        n = c["recomputed"]
+        print(f"  recomputed {n} unit{'s' if n != 1 else ''} whose files changed:")
+        for r in doc.get("recomputed", [])[:5]:
+            print(f"    {r['unit']} {r['sequence']} {r['tracker']}: {r['message']}")
     for f in doc["failures"][:5]:
         print(f"  failed: {f['sequence']} {f['unit']} {f['tracker']}: {f['message']}")
 
@@ -610,6 +625,21 @@ def _export_vot(args):
     for name, frames in export_vot(datasets, out, replace=args.force):
         print(f"vot {name}: {frames} frames -> {out / name}")
     print(f"VOT dataset: {out} (list.txt)")
+
+
+def _verify_sweep(spec, base, out, allow_outside):
+    """``sweep --verify``: each unit against its digest; exit 1 if any is not as written."""
+    from vsreplay.sweeps.run import verify_sweep
+
+    if not out.is_dir():
+        raise InputError(f"sweep folder {out}: does not exist; nothing to verify")
+    results = verify_sweep(spec, base, out, allow_outside)
+    bad = [(kind, key, p) for kind, key, p in results if p is not None]
+    print(f"sweep {spec.name}: {len(results) - len(bad)} of {len(results)} units as they "
+          f"were written")
+    for kind, key, problem in bad:
+        print(f"  {kind} {key}: {problem}")
+    return 1 if bad else 0
 
 
 def _print_workers(address, jobs, out):

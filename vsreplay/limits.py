@@ -1,8 +1,8 @@
 """Limits on what vsreplay accepts, stated once and checked before any allocation.
 
-Every reader and spec validator refers to these names; the README lists them. What the
-tool generates is bounded more tightly (``MAX_*``) than what it reads (``READ_MAX_*``:
-datasets and recordings made elsewhere).
+Every reader and spec validator refers to these names; docs/outputs.md, "Limits", lists
+them. What the tool generates is bounded more tightly (``MAX_*``) than what it reads
+(``READ_MAX_*``: datasets and recordings made elsewhere).
 """
 
 #: Frames of one dataset or sequence.
@@ -34,6 +34,10 @@ MAX_NESTING = 64
 READ_MAX_FRAMES = 10**6
 #: Longest image side read, px (frames, masks, the reference view, recordings).
 READ_MAX_IMAGE_SIDE = 16384
+#: Most pixels of one frame read (4096 x 4096, or any other shape of as many), refused from
+#: its header before decoding: what scoring such frames takes is measured by
+#: bench/bench_read_limit.py (docs/benchmarks/read-limit.md).
+READ_MAX_PIXELS = 4096 * 4096
 #: Most contour samples of a dataset's target.
 READ_MAX_CONTOUR_SAMPLES = 10**5
 #: Most points of a point target.

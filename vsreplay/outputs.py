@@ -420,3 +420,72 @@ def _jsonable(x):
 def json_text(obj):
     """Strict JSON text of ``obj`` (see :func:`_jsonable`), indented, newline-terminated."""
     return json.dumps(_jsonable(obj), indent=1, allow_nan=False) + "\n"
+
+
+# --------------------------------------------------------------------------- digests
+
+
+def digest_path(folder):
+    """The digest file of an output folder: its hidden sibling ``.NAME.digest.json``."""
+    folder = Path(folder)
+    return folder.parent / f".{folder.name}.digest.json"
+
+
+def folder_digest(folder):
+    """``{relative path: sha256}`` of every file below ``folder`` (a symbolic link is
+    recorded as ``link -> target``, never followed)."""
+    from vsreplay.fileio import sha256_file
+
+    root = Path(folder)
+    out = {}
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames.sort()
+        for name in sorted(filenames) + [d for d in dirnames if Path(dirpath, d).is_symlink()]:
+            p = Path(dirpath, name)
+            rel = p.relative_to(root).as_posix()
+            out[rel] = f"link -> {os.readlink(p)}" if p.is_symlink() else sha256_file(p)
+    return dict(sorted(out.items()))
+
+
+def record_digest(folder, inputs=None):
+    """Write the digest of ``folder`` (every file's sha256, and ``inputs``: what it was
+    made from) beside it, last: a folder with a digest that matches is provably what its
+    writer made."""
+    doc = {"folder": Path(folder).name, "files": folder_digest(folder),
+           "inputs": inputs or {}}
+    write_file_atomic(digest_path(folder), json_text(doc), what="digest")
+
+
+def digest_problem(folder, inputs=None):
+    """Why ``folder`` is not what its digest says (None when it is): no digest, a file
+    changed, added or missing, or other ``inputs``."""
+    from vsreplay.fileio import read_document
+
+    path = digest_path(folder)
+    if not path.is_file():
+        return "no digest (not finished, or not written by this version)"
+    try:
+        doc = read_document(path, "digest")
+    except InputError as e:
+        return f"its digest cannot be read ({e})"
+    want, now = doc.get("files"), folder_digest(folder)
+    if want != now:
+        want = want if isinstance(want, dict) else {}
+        for rel in sorted(set(want) | set(now)):
+            if want.get(rel) != now.get(rel):
+                what = "added" if rel not in want else "missing" if rel not in now else \
+                    "changed"
+                return f"{rel} {what} since it was written"
+    if (doc.get("inputs") or {}) != (inputs or {}):
+        return "made from other inputs"
+    return None
+
+
+def remove_own(folder):
+    """Delete an output folder that its digest file proves vsreplay wrote (its contents no
+    longer match), and the digest; nothing else is ever deleted this way."""
+    if digest_path(folder).is_file() and Path(folder).is_dir() and \
+            not Path(folder).is_symlink():
+        shutil.rmtree(folder)
+    with contextlib.suppress(FileNotFoundError):
+        digest_path(folder).unlink()

@@ -43,7 +43,7 @@ from vsreplay.dataset.format import (
 from vsreplay.errors import DatasetError, InputError
 from vsreplay.fileio import nesting_depth
 from vsreplay.geometry.camera import PinholeCamera, StereoRig
-from vsreplay.limits import MAX_NESTING
+from vsreplay.limits import MAX_NESTING, READ_MAX_PIXELS
 
 
 @dataclass
@@ -242,6 +242,9 @@ class _Fields:
         for key in ("width", "height"):
             self.integer(self.get(cam, key, f"camera.{key}"), f"camera.{key}", 1,
                          MAX_IMAGE_SIDE)
+        if cam["width"] * cam["height"] > READ_MAX_PIXELS:
+            self.fail("camera.width, camera.height", f"frames of at most {READ_MAX_PIXELS} px "
+                      f"(4096 x 4096)", f"{cam['width']} x {cam['height']}")
         self.string(self.get(cam, "color", "camera.color"), "camera.color", list(CHANNELS))
 
     def _target(self, t):
@@ -606,6 +609,10 @@ def check_image_header(header, expect, where):
         if not (1 <= header.width <= MAX_IMAGE_SIDE and 1 <= header.height <= MAX_IMAGE_SIDE):
             raise DatasetError(f"{where}: expected an image of at most {MAX_IMAGE_SIDE} px a "
                                f"side, found {header.describe()} (not decoded)")
+        if header.width * header.height > READ_MAX_PIXELS:
+            raise DatasetError(f"{where}: expected an image of at most {READ_MAX_PIXELS} px "
+                               f"(4096 x 4096), found {header.describe()}: "
+                               f"{header.width * header.height} px (not decoded)")
         return
     w, h, color = expect
     ok = (header.kind, header.width, header.height, header.bit_depth, header.color_type) == \

@@ -344,6 +344,10 @@ class FeatureTracker:
         Least-squares refits after RANSAC (see :func:`fit_homography`; 0: OpenCV's result).
     max_area_ratio : float
         "lost" when the mapped contour's area changes by more than this factor.
+    max_detect_pixels : int
+        Larger images are searched scaled down to this many pixels (area averaging), the
+        keypoints scaled back: SIFT's pyramid of a 4096 x 4096 frame takes gigabytes. The
+        catalogue's largest frames (1280 x 960) are searched as they are.
 
     Attributes
     ----------
@@ -352,8 +356,9 @@ class FeatureTracker:
     """
 
     def __init__(self, name="orb", detector="orb", n_features=2000, ratio=0.8, ransac_px=3.0,
-                 min_inliers=12, refits=3, max_area_ratio=10.0):
+                 min_inliers=12, refits=3, max_area_ratio=10.0, max_detect_pixels=1920 * 1080):
         self.name, self.detector = name, detector
+        self.max_detect_pixels = int(max_detect_pixels)
         self.refits = refits
         self._detector, norm = _make_detector(detector, n_features)
         self._matcher = cv2.BFMatcher(norm)
@@ -369,20 +374,38 @@ class FeatureTracker:
         self._contour0, self._area0 = _init_contour(contour_px)
         self._H = np.eye(3)
         mask = polygon_mask(gray.shape, self._contour0)
-        keypoints, self._desc0 = self._detector.detectAndCompute(gray, mask)
-        self.init_keypoints = len(keypoints)
-        if self._desc0 is None or len(keypoints) < self.min_inliers:
+        pts, self._desc0 = self._detect(gray, mask)
+        self.init_keypoints = len(pts)
+        if self._desc0 is None or len(pts) < self.min_inliers:
             self._desc0 = None  # too few to ever give min_inliers matches
-        self._pts0 = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2)
+        self._pts0 = pts
+
+    def _detect(self, gray, mask=None):
+        """Keypoints (K, 2) px of full-resolution ``gray`` and their descriptors, detected
+        on the image scaled to at most :attr:`max_detect_pixels` (area averaging by ``s``
+        per axis: a pixel centre ``u`` there is ``(u + 0.5) / s - 0.5`` here)."""
+        s = min(1.0, float(np.sqrt(self.max_detect_pixels / gray.size)))
+        scale = None
+        if s < 1.0:
+            size = (max(round(gray.shape[1] * s), 1), max(round(gray.shape[0] * s), 1))
+            scale = np.array([size[0] / gray.shape[1], size[1] / gray.shape[0]])
+            gray = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
+            if mask is not None:
+                mask = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
+        keypoints, desc = self._detector.detectAndCompute(gray, mask)
+        pts = np.array([k.pt for k in keypoints], dtype=np.float64).reshape(-1, 2)
+        if scale is not None:
+            pts = (pts + 0.5) / scale - 0.5
+        return pts, desc
 
     def track(self, image):
         """Match ``image`` (uint8) against the target's keypoints; a TrackStep."""
         clock = _Stopwatch()
-        keypoints, desc = self._detector.detectAndCompute(to_gray(image), None)
+        pts, desc = self._detect(to_gray(image))
         clock.lap("detect")
         pairs = self._match(desc)
         clock.lap("match")
-        H = self._fit(pairs, keypoints)
+        H = self._fit(pairs, pts)
         ok = H is not None
         if ok:
             self._H = H
@@ -398,13 +421,14 @@ class FeatureTracker:
                  if len(m) == 2 and m[0].distance < self.ratio * m[1].distance]
         return np.array(pairs, dtype=int).reshape(-1, 2)
 
-    def _fit(self, pairs, keypoints):
-        """RANSAC homography of the matches, or None when it is not acceptable."""
+    def _fit(self, pairs, pts):
+        """RANSAC homography of the matches (``pts`` (K, 2) px: the image's keypoints), or
+        None when it is not acceptable."""
         self.last_inliers = 0
         if len(pairs) < self.min_inliers:
             return None
         src = self._pts0[pairs[:, 0]]
-        dst = np.array([keypoints[j].pt for j in pairs[:, 1]], dtype=np.float64)
+        dst = pts[pairs[:, 1]]
         H, inliers = fit_homography(src, dst, self.ransac_px, self.refits)
         self.last_inliers = int(np.count_nonzero(inliers))
         if H is None or self.last_inliers < self.min_inliers:

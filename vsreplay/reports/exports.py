@@ -339,17 +339,36 @@ def plan_exports(paths, out_dir, replace=False):
     return jobs
 
 
+def _validate_input(kind, path):
+    """Validate what an export of ``path`` reads: a dataset (every file); a replay run
+    folder (its tables) and its dataset; a servo run folder (its tables) and its rendered
+    frames."""
+    from vsreplay.dataset import open_dataset, validate_dataset
+
+    if kind == "dataset":
+        validate_dataset(open_dataset(path))
+    elif kind == "replay":
+        from vsreplay.replay.scoring import read_run
+        from vsreplay.reports.recording import run_dataset
+
+        run, _ = read_run(path)
+        validate_dataset(run_dataset(run, path))
+    else:
+        frames = Path(path) / "frames"
+        read_servo_run(path)
+        if (frames / "manifest.json").is_file():
+            validate_dataset(open_dataset(frames))
+
+
 def export_files(paths, out_dir, replace=False):
     """Write the rerun recordings and TUM trajectories of replay runs, servo runs and
     datasets into ``out_dir`` (each input read through its own validation first); yields
     ``(kind, path, target)`` as each file is written."""
-    from vsreplay.dataset import open_dataset, validate_dataset
     from vsreplay.reports import recording
 
     jobs = plan_exports(paths, out_dir, replace)
-    for kind, p, _ in jobs:  # every input checked before the first file is written
-        if kind == "dataset":
-            validate_dataset(open_dataset(p))
+    for kind, p, _ in dict.fromkeys((k, q, None) for k, q, _ in jobs):
+        _validate_input(kind, p)  # every input checked before the first file is written
     try:
         Path(out_dir).mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -357,10 +376,10 @@ def export_files(paths, out_dir, replace=False):
             from None
     for kind, p, target in jobs:
         if target.suffix == ".rrd" and kind == "replay":
-            recording.record_replay_run(p, target)
+            recording.record_replay_run(p, target, validate=False)
         elif target.suffix == ".rrd":
             frames = p / "frames" if (p / "frames" / "manifest.json").is_file() else None
-            recording.record_servo_run(p, target, frames)
+            recording.record_servo_run(p, target, frames, validate=False)
         elif kind == "servo":
             servo_tum(p, target)
         else:

@@ -266,7 +266,8 @@ def parse_gate_config(data, path=None):
             near = _closest(metric, KNOWN)
             hint = f"; did you mean {near!r}?" if near else ""
             raise InputError(f"{where}: field '{field_}': unknown metric {metric!r}{hint} "
-                             f"(the metrics are listed in README.md, 'Gates')")
+                             "(the metrics are listed in docs/metrics.md, "
+                             "'The metrics a gate may name')")
         if not isinstance(spec, dict):
             raise InputError(f"{where}: field '{field_}': expected a table of thresholds "
                              f"(max, min, max_relative, min_relative), found {_type(spec)}")

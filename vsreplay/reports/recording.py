@@ -274,7 +274,7 @@ def _log_image(rec, ds, k):
 # ------------------------------------------------------------------------ replay runs
 
 
-def _run_dataset(run, run_dir, dataset):
+def run_dataset(run, run_dir, dataset=None):
     """The run's dataset (opened), checked against the manifest hash in run.json."""
     info = run.get("dataset") or {}
     if dataset is None:
@@ -359,7 +359,8 @@ def _log_replay(rec, ds, df, contours):
     _log_replay_frames(rec, ds, df, contours, timeline)
 
 
-def record_replay_run(run_dir, out_path, dataset=None, *, check=True, name=None):
+def record_replay_run(run_dir, out_path, dataset=None, *, check=True, name=None,
+                      validate=True):
     """A rerun recording of a replay run folder (one tracker on one dataset).
 
     Parameters
@@ -377,6 +378,9 @@ def record_replay_run(run_dir, out_path, dataset=None, *, check=True, name=None)
         written, ``run_dir``).
     name : str, optional
         The run folder's final name (default: ``run_dir``'s), for the recording id.
+    validate : bool
+        Validate the dataset first (every file's hash: the recording shows its frames);
+        False where it was just validated (a recording made while scoring).
 
     Returns
     -------
@@ -386,11 +390,16 @@ def record_replay_run(run_dir, out_path, dataset=None, *, check=True, name=None)
     Raises
     ------
     InputError, DatasetError
-        Not a run folder, not its dataset, an unwritable or forbidden destination.
+        Not a run folder, not its dataset, a dataset that does not validate, an unwritable
+        or forbidden destination.
     """
     run_dir = Path(run_dir)
     run, df = read_run(run_dir)
-    ds = _run_dataset(run, run_dir, dataset)
+    ds = run_dataset(run, run_dir, dataset)
+    if validate:
+        from vsreplay.dataset import validate_dataset
+
+        validate_dataset(ds)
     contours = _tracked_contours(run_dir, ds)
     rid = _recording_id("replay", run_dir, ("run.json", "frames.parquet"), name=name)
     with rrd_file(out_path, [run_dir, ds.path], rid, check) as rec:
@@ -509,7 +518,8 @@ def _check_servo_run(run_dir, run, steps):
                          f"height) and 'desired_cam2world' (4x4)")
 
 
-def record_servo_run(run_dir, out_path, frames_dataset=None, *, check=True, name=None):
+def record_servo_run(run_dir, out_path, frames_dataset=None, *, check=True, name=None,
+                     validate=True):
     """A rerun recording of a servo run folder.
 
     Parameters
@@ -521,8 +531,8 @@ def record_servo_run(run_dir, out_path, frames_dataset=None, *, check=True, name
     frames_dataset : str or Path, optional
         A dataset folder of rendered frames, one per step (frame k = step k), of the run's
         image size: its images are logged at ``world/camera/image``.
-    check, name
-        See :func:`record_replay_run`.
+    check, name, validate
+        See :func:`record_replay_run` (``validate``: the frames dataset).
 
     Returns
     -------
@@ -533,6 +543,10 @@ def record_servo_run(run_dir, out_path, frames_dataset=None, *, check=True, name
     run, steps = read_servo_run(run_dir)
     _check_servo_run(run_dir, run, steps)
     ds = None if frames_dataset is None else _frames_dataset(frames_dataset, run, len(steps))
+    if ds is not None and validate:
+        from vsreplay.dataset import validate_dataset
+
+        validate_dataset(ds)
     extra = () if ds is None else (sha256_file(Path(ds.path) / "manifest.json"),)
     rid = _recording_id("servo", run_dir, ("run.json", "steps.parquet"), extra, name=name)
     timeline = _Timeline("step", steps["step"], steps["t_s"])

@@ -360,6 +360,15 @@ def _run_locked(spec, base_dir, out, jobs, workers, scheduler, progress):
                          executor="dask" if client is not None else f"local:{workers}")
 
 
+def verify_sweep(spec, base_dir, out_dir, allow_outside=False):
+    """Check every unit of a sweep folder against its digest, computing nothing:
+    ``[(kind, key, problem or None)]`` (see :func:`units.verify_job`)."""
+    jobs = plan_sweep(spec, base_dir, allow_outside)
+    check_sweep_destination(out_dir, spec)
+    root = Path(out_dir) / "units"
+    return [item for job in jobs for item in units.verify_job(job, root)]
+
+
 RESULT_COLUMNS = ("sequence", "seed", "tracker")
 
 
@@ -404,6 +413,10 @@ def write_results(out, spec, jobs, rows, seconds, executor):
            "failures": [{"sequence": r["sequence"], "unit": r["unit"],
                          "tracker": r.get("tracker") or r.get("law"),
                          "message": r["message"]} for r in rows if r["status"] == "failed"],
+           "recomputed": [{"sequence": r["sequence"], "unit": r["unit"],
+                           "tracker": r.get("tracker") or r.get("law"),
+                           "message": r["message"]} for r in rows
+                          if r["status"] == "recomputed"],
            "axes": [a.label for a in spec.axes],
            "statistics": sweep_statistics(res, spec) if score else None,
            "servo_statistics": servo_statistics(results_frame(servo, by="law"), spec)
@@ -430,5 +443,21 @@ def read_sweep(path):
                          f"'sweep', results.parquet)")
     from vsreplay.fileio import read_parquet
 
-    return read_document(path / "sweep.json", "sweep.json"), read_parquet(
-        path / "results.parquet", "the sweep's results")
+    doc = read_document(path / "sweep.json", "sweep.json")
+    res = read_parquet(path / "results.parquet", "the sweep's results")
+    _check_results(res, path / "results.parquet")
+    return doc, res
+
+
+def _check_results(res, where):
+    """InputError unless a results table has its key columns and numbers in the metrics'."""
+    if res.empty:
+        return
+    for col in RESULT_COLUMNS:
+        if col not in res.columns:
+            raise InputError(f"{where}: column {col!r} missing; found "
+                             f"{', '.join(map(str, res.columns))[:200]}")
+    for col in units.METRICS:
+        if col in res.columns and res[col].dtype.kind not in "biuf":
+            raise InputError(f"{where}: column {col!r}: expected numbers, found "
+                             f"{res[col].dtype}")

@@ -7,11 +7,13 @@ resolved servo spec (the sequence's scenario overrides, a law, a source): its se
 goes to ``UNITS/servo/<key>``. A key is the first 20 hex
 digits of the sha256 of the canonical JSON of the unit's inputs and of what decides the
 output's bytes (the vsreplay version, the dataset format and metric spec versions, the
-versions of the packages that render). A unit whose folder exists and holds a valid
-output (a dataset that validates; a run of the right tracker on that very dataset, by its
-manifest's sha256) is reused, not recomputed: a sweep killed half-way resumes where it
-stopped. Outputs are written atomically (:mod:`vsreplay.outputs`), so a worker killed
-mid-unit leaves nothing that validates.
+versions of the packages that render). A unit writes its output atomically
+(:mod:`vsreplay.outputs`), then, last, its digest beside it (``.KEY.digest.json``: the
+sha256 of every file, and for a score unit its dataset's digest). A unit is reused only
+when its digest matches every file now: a sweep killed half-way resumes where it stopped,
+and a unit whose files changed (tampered, damaged, or its dataset recomputed with other
+bytes) is deleted and recomputed, said so in its row. A worker killed mid-unit leaves no
+digest, so nothing of it is reused.
 
 :func:`run_sequence` is what a worker runs: one render unit and its score units, on
 one machine (the dataset is read where it was written). It returns one result row per
@@ -112,19 +114,6 @@ def tracker_entry(job, name):
                             if plan["trax"] else None, app_dir=plan["app_dir"], check=False)
 
 
-def _valid_dataset(path):
-    from vsreplay.dataset import is_dataset, open_dataset, validate_dataset
-    from vsreplay.errors import VsreplayError
-
-    if not is_dataset(path):
-        return False
-    try:
-        validate_dataset(open_dataset(path))
-    except VsreplayError:
-        return False
-    return True
-
-
 def _valid_run(path, dataset, tracker):
     from vsreplay.errors import VsreplayError
     from vsreplay.fileio import sha256_file
@@ -182,36 +171,67 @@ class WorkerRefused(RuntimeError):
     """This worker cannot run the unit (see :func:`worker_problem`)."""
 
 
+def _reusable(path, inputs=None):
+    """``(reuse?, status if computed, reason)`` of a unit's folder: reused only when its
+    digest (written last by the unit) matches every file and ``inputs``; one that does not
+    is deleted (its digest proves it is a unit's) and "recomputed", with the reason."""
+    from vsreplay.outputs import digest_problem, remove_own
+
+    if not Path(path).exists():
+        return False, "computed", ""
+    problem = digest_problem(path, inputs)
+    if problem is None:
+        return True, "reused", ""
+    remove_own(path)
+    return False, "recomputed", problem
+
+
 def _render(job, root):
-    """The dataset of a job's render unit: ``(path, "reused" | "computed", seconds)``."""
+    """The dataset of a job's render unit: ``(path, status, seconds, reason)``, status
+    "reused", "computed" or "recomputed" (its files had changed: ``reason``)."""
+    from vsreplay.outputs import record_digest
     from vsreplay.synth.generate import generate
     from vsreplay.synth.spec import parse_spec
 
     path = Path(root) / "datasets" / job["render_key"]
     _wait_for_writer(path)
-    if _valid_dataset(path):
-        return path, "reused", 0.0
+    reuse, status, reason = _reusable(path)
+    if reuse:
+        return path, status, 0.0, reason
     t0 = time.perf_counter()
     spec = parse_spec(job["spec"], source=f"sweep sequence {job['render_key']}")
     generate(spec, path, base_dir=job.get("base_dir"), force=path.exists(),
              allow_outside=job.get("allow_outside", False))
-    return path, "computed", time.perf_counter() - t0
+    record_digest(path)
+    return path, status, time.perf_counter() - t0, reason
+
+
+def _dataset_inputs(dataset):
+    """What a score unit was made from: its dataset, by the sha256 of its digest."""
+    from vsreplay.fileio import sha256_file
+    from vsreplay.outputs import digest_path
+
+    return {"dataset": sha256_file(digest_path(dataset))}
 
 
 def _score(job, dataset, tracker, root):
     from vsreplay.dataset import open_dataset
+    from vsreplay.outputs import record_digest
     from vsreplay.replay.runner import Protocol
     from vsreplay.replay.scoring import read_run, score_dataset
 
     key = job["score_keys"][tracker]
     path = Path(root) / "runs" / key
     _wait_for_writer(path)
-    if _valid_run(path, dataset, job["tracker_plan"][tracker]["spec"]):
-        return read_run(path)[0], "reused", 0.0
+    inputs = _dataset_inputs(dataset)
+    reuse, status, reason = _reusable(path, inputs)
+    if reuse and _valid_run(path, dataset, job["tracker_plan"][tracker]["spec"]):
+        return read_run(path)[0], "reused", 0.0, ""
     t0 = time.perf_counter()
     run = score_dataset(open_dataset(dataset), tracker_entry(job, tracker), path,
                         protocol=Protocol(fail_px=job["fail_px"]), replace=path.exists())
-    return run, "computed", time.perf_counter() - t0
+    record_digest(path, inputs)
+    return run, status, time.perf_counter() - t0, reason
 
 
 def _row(job, tracker, status, run=None, message="", seconds=0.0):
@@ -249,22 +269,25 @@ def failed_rows(job, message):
 def _servo(job, trial, root):
     """A servo trial's run (reused when its folder holds the run of the same spec)."""
     from vsreplay.errors import VsreplayError
+    from vsreplay.outputs import record_digest
     from vsreplay.servo.runs import is_servo_run, read_servo_run, run_to_folder
     from vsreplay.servo.spec import parse_servo_spec
 
     path = Path(root) / "servo" / trial["key"]
     _wait_for_writer(path)
-    if is_servo_run(path):
+    reuse, status, reason = _reusable(path)
+    if reuse and is_servo_run(path):
         try:
             run, _ = read_servo_run(path)
             if run.get("spec") == trial["spec"]:
-                return run, "reused", 0.0
+                return run, "reused", 0.0, ""
         except VsreplayError:
             pass
     t0 = time.perf_counter()
     spec = parse_servo_spec(trial["spec"], f"servo trial {trial['key']}")
     _, _, run = run_to_folder(spec, job["base_dir"], path, replace=path.exists())
-    return run, "computed", time.perf_counter() - t0
+    record_digest(path)
+    return run, status, time.perf_counter() - t0, reason
 
 
 def prepare_worker(counter=None):
@@ -320,21 +343,52 @@ def run_sequence(job, root):
     rows = []
     if job["trackers"]:
         try:
-            dataset, _, render_s = _render(job, root)
+            dataset, render_status, render_s, render_reason = _render(job, root)
         except errors as e:
             msg = f"render: {str(e).splitlines()[0][:300]}"
             rows += [_row(job, t, "failed", message=msg) for t in job["trackers"]]
         else:
+            render_note = "" if render_status != "recomputed" else \
+                f"its dataset recomputed: {render_reason}"
             for tracker in job["trackers"]:
                 try:
-                    run, status, s = _score(job, dataset, tracker, root)
-                    rows.append(_row(job, tracker, status, run, seconds=s + render_s))
+                    run, status, s, reason = _score(job, dataset, tracker, root)
+                    note = "; ".join(x for x in (render_note, reason) if x)
+                    rows.append(_row(job, tracker, "recomputed" if render_note else status,
+                                     run, message=note, seconds=s + render_s))
                 except errors as e:
                     rows.append(_row(job, tracker, "failed", message=f"score: {str(e)[:300]}"))
     for trial in job.get("servo", []):
         try:
-            run, status, s = _servo(job, trial, root)
-            rows.append(_servo_row(job, trial, status, run, seconds=s))
+            run, status, s, reason = _servo(job, trial, root)
+            rows.append(_servo_row(job, trial, status, run, message=reason, seconds=s))
         except errors as e:
             rows.append(_servo_row(job, trial, "failed", message=f"servo: {str(e)[:300]}"))
     return rows
+
+
+def verify_job(job, root):
+    """Check a job's units against their digests without computing anything: ``[(kind,
+    key, problem or None)]`` ("missing" for a unit not made)."""
+    from vsreplay.outputs import digest_problem
+
+    out = []
+    if job["trackers"]:
+        dataset = Path(root) / "datasets" / job["render_key"]
+        out.append(("render", job["render_key"], digest_problem(dataset) if dataset.exists()
+                    else "missing"))
+        for tracker in job["trackers"]:
+            key = job["score_keys"][tracker]
+            path = Path(root) / "runs" / key
+            if not path.exists() or not dataset.exists():
+                out.append(("score", key, "missing"))
+                continue
+            from vsreplay.outputs import digest_path
+
+            inputs = _dataset_inputs(dataset) if digest_path(dataset).is_file() else None
+            out.append(("score", key, digest_problem(path, inputs)))
+    for trial in job.get("servo", []):
+        path = Path(root) / "servo" / trial["key"]
+        out.append(("servo", trial["key"], digest_problem(path) if path.exists()
+                    else "missing"))
+    return out

@@ -1,0 +1,78 @@
+"""Memory at the image read limit: two frames of READ_MAX_PIXELS scored by each built-in
+tracker, the process's peak RSS (a command, not a test).
+
+Writes two RGB frames of 4096 x 4096 (the limit, vsreplay.limits.READ_MAX_PIXELS: a
+textured square moving 10 px) into a temporary image folder, runs ``vsreplay score --images``
+once per tracker as a new process and reads its peak resident memory from the kernel
+(``wait4``). Writes docs/benchmarks/read-limit.md and read-limit.json.
+
+Usage: .venv/bin/python bench/bench_read_limit.py [--trackers seed ecc klt orb sift]
+"""
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from provenance import write_tables
+
+from vsreplay import limits
+
+
+def frames(folder, side):
+    (folder / "frames").mkdir(parents=True)
+    rng = np.random.default_rng(0)
+    img = np.full((side, side, 3), 120, np.uint8)
+    a, b = side // 4, 3 * side // 4
+    img[a:b, a:b] = rng.integers(0, 256, (b - a, b - a, 3), dtype=np.uint8)
+    img[a:b, a:b] = cv2.GaussianBlur(img[a:b, a:b], (0, 0), 3)
+    for i in range(2):
+        cv2.imwrite(str(folder / "frames" / f"{i}.png"), np.roll(img, 10 * i, axis=1))
+    (folder / "init.txt").write_text(f"{a} {a}\n{b} {a}\n{b} {b}\n{a} {b}\n")
+
+
+def peak(tracker, folder):
+    """``(exit status, seconds, peak RSS MB)`` of scoring ``folder`` with ``tracker``."""
+    t0 = time.monotonic()
+    proc = subprocess.Popen([sys.executable, "-m", "vsreplay.cli", "score", "--images",
+                             str(folder), "--init", str(folder / "init.txt"), "--tracker",
+                             tracker, "--out", str(folder.parent / "runs" / tracker)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    return proc.returncode, time.monotonic() - t0, usage.ru_maxrss / 1024
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trackers", nargs="+", default=["seed", "ecc", "klt", "orb", "sift"])
+    ap.add_argument("--out", help="where to write the tables (default docs/benchmarks)")
+    args = ap.parse_args()
+    side = int(np.sqrt(limits.READ_MAX_PIXELS))
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "limit"
+        frames(folder, side)
+        for t in args.trackers:
+            rc, seconds, mb = peak(t, folder)
+            rows.append({"tracker": t, "exit": rc, "seconds": seconds, "peak_rss_mb": mb})
+            print(f"{t:<6} exit {rc}  {seconds:6.1f} s  peak RSS {mb:7.0f} MB")
+    worst = max(r["peak_rss_mb"] for r in rows)
+    md = write_tables(
+        "read-limit", "Memory at the image read limit",
+        [(f"Two {side} x {side} RGB frames ({limits.READ_MAX_PIXELS} px each, the limit) "
+          f"scored by each tracker: the whole process",
+          [("tracker", "tracker"), ("exit", "exit status"), ("seconds", "wall time (s)"),
+           ("peak_rss_mb", "peak RSS (MB)")], rows)],
+        "python bench/bench_read_limit.py " + " ".join(sys.argv[1:]),
+        notes=[f"The largest peak: {worst:.0f} MB."], out_dir=args.out)
+    print(f"tables: {md}")
+
+
+if __name__ == "__main__":
+    main()
