@@ -32,9 +32,9 @@ from provenance import write_tables
 
 from vsreplay.dataset import open_dataset
 from vsreplay.outputs import interrupt_on_sigterm
+from vsreplay.replay.evaluation import frame_table, summarize
 from vsreplay.replay.registry import make_tracker_factory
 from vsreplay.replay.runner import run_tracker
-from vsreplay.replay.scoring import frame_table, summarize
 from vsreplay.synth.generate import generate, with_image_size
 from vsreplay.synth.scenarios import list_scenarios, load_scenario
 from vsreplay.synth.spec import parse_spec

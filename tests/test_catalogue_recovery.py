@@ -7,8 +7,8 @@ import pytest
 
 from vsreplay.dataset import open_dataset
 from vsreplay.replay import metrics
+from vsreplay.replay.evaluation import frame_table
 from vsreplay.replay.runner import run_tracker
-from vsreplay.replay.scoring import frame_table
 from vsreplay.replay.shape_tracker import ShapeTracker
 from vsreplay.synth.generate import generate, with_image_size
 from vsreplay.synth.scenarios import load_scenario

@@ -11,7 +11,9 @@ from vsreplay.dataset import ImageFolder
 from vsreplay.errors import InputError
 from vsreplay.geometry.polygon import resample_closed, self_intersections
 from vsreplay.replay.bspline import ClosedBSpline
-from vsreplay.replay.scoring import read_init_contour, read_run, score_images
+from vsreplay.replay.initcontour import read_init_contour
+from vsreplay.replay.runfolder import read_run
+from vsreplay.replay.scoring import score_images
 
 
 def _write(path, pts, header=None):

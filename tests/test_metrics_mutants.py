@@ -1,10 +1,11 @@
 """Tests that fail when a metric is wrong: each value against an independent reference.
 
 Written against the survivors of mutation testing (mutmut over ``replay/metrics.py``,
-the evaluation half of ``replay/scoring.py``, the failure protocol of ``replay/runner.py``
-and the plane homographies of ``geometry/homography.py``; see ``[tool.mutmut]`` in
-pyproject.toml). Each expected value is a hand-computed number, a brute-force
-re-computation or an exact synthetic ground truth; tolerances are in the quantity's unit.
+``replay/evaluation.py`` (then the evaluation half of ``replay/scoring.py``), the failure
+protocol of ``replay/runner.py`` and the plane homographies of ``geometry/homography.py``;
+see ``[tool.mutmut]`` in pyproject.toml). Each expected value is a hand-computed number,
+a brute-force re-computation or an exact synthetic ground truth; tolerances are in the
+quantity's unit.
 """
 
 from types import SimpleNamespace
@@ -570,7 +571,7 @@ def test_a_recording_without_truth_skips_all_after_a_failed_start():
 
 
 def test_homography_to_truth_composes_and_normalises():
-    from vsreplay.replay.runner import homography_to_truth
+    from vsreplay.replay.truth import homography_to_truth
 
     H = np.array([[2.0, 0.0, 4.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0]])  # translation (2, 0)
     G0 = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 3.0], [0.0, 0.0, 1.0]])
@@ -651,7 +652,7 @@ def _frames_by_hand():
 
 
 def test_summary_by_hand():
-    from vsreplay.replay.scoring import summarize
+    from vsreplay.replay.evaluation import summarize
 
     df, expected = _frames_by_hand()
     s = summarize(df, 50.0)
@@ -663,7 +664,7 @@ def test_summary_by_hand():
 
 
 def test_nees_summary_comes_from_the_nees_columns():
-    from vsreplay.replay.scoring import summarize
+    from vsreplay.replay.evaluation import summarize
 
     df, _ = _frames_by_hand()
     df["nis"], df["dof"] = 3.0, 3  # nis: 1 per dof everywhere, all inside
@@ -678,7 +679,7 @@ def test_nees_summary_comes_from_the_nees_columns():
 
 
 def test_summary_without_truth_has_no_truth_metrics():
-    from vsreplay.replay.scoring import summarize
+    from vsreplay.replay.evaluation import summarize
 
     df, expected = _frames_by_hand()
     s = summarize(df, 50.0, has_truth=False)
@@ -690,7 +691,7 @@ def test_summary_without_truth_has_no_truth_metrics():
 
 
 def test_summary_of_frames_without_values():
-    from vsreplay.replay.scoring import summarize
+    from vsreplay.replay.evaluation import summarize
 
     nan = np.nan
     df = pd.DataFrame({"event": ["init", "track", "track"], "status": ["tracking"] * 3,
@@ -718,7 +719,7 @@ def test_summary_of_frames_without_values():
 
 
 def test_stage_timing_by_hand():
-    from vsreplay.replay.scoring import stage_timing
+    from vsreplay.replay.evaluation import stage_timing
 
     df, _ = _frames_by_hand()
     t = stage_timing(df)
@@ -731,7 +732,8 @@ def test_stage_timing_by_hand():
 
 
 def test_pooled_is_frame_weighted_at_the_given_fps():
-    from vsreplay.replay.scoring import pooled, summarize
+    from vsreplay.replay.evaluation import summarize
+    from vsreplay.replay.runfolder import pooled
 
     def run(errors, steps):
         n = len(errors)
@@ -805,8 +807,8 @@ def _pose(row, name="obj2cam"):
 def test_frame_table_errors_on_visible_samples_only(small_book):
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.api import TrackStep
+    from vsreplay.replay.evaluation import frame_table
     from vsreplay.replay.runner import Protocol, run_tracker
-    from vsreplay.replay.scoring import frame_table
 
     ds = open_dataset(small_book)
     uv, flags = ds.contours()
@@ -866,8 +868,8 @@ def _s_by_hand(contour, cam, area_desired, depth_desired):
 def test_frame_table_feature_errors_against_the_truth(small_book):
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.api import TrackStep
+    from vsreplay.replay.evaluation import frame_table
     from vsreplay.replay.runner import Protocol, run_tracker
-    from vsreplay.replay.scoring import frame_table
 
     ds = open_dataset(small_book)
     cam, truth = ds.camera, ds.truth()
@@ -919,8 +921,8 @@ def test_frame_table_feature_errors_against_the_truth(small_book):
 def test_frame_table_of_a_failure_a_skip_and_a_re_init(small_book):
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.api import TrackStep
+    from vsreplay.replay.evaluation import frame_table
     from vsreplay.replay.runner import Protocol, run_tracker
-    from vsreplay.replay.scoring import frame_table
 
     ds = open_dataset(small_book)
     truth = ds.truth()
@@ -1019,7 +1021,7 @@ def test_metrics_convert_their_inputs_to_float():
 
 
 def test_failures_per_100_frames_of_one_processed_frame():
-    from vsreplay.replay.scoring import summarize
+    from vsreplay.replay.evaluation import summarize
 
     df = pd.DataFrame({"event": ["skip", "track"], "status": ["", "lost"],
                        "failure": [False, True], "scored": [False, False]})
@@ -1061,8 +1063,8 @@ def test_run_loop_timings_and_row_types():
 def test_frame_table_with_few_or_no_visible_samples(small_book):
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.api import TrackStep
+    from vsreplay.replay.evaluation import frame_table
     from vsreplay.replay.runner import Protocol, run_tracker
-    from vsreplay.replay.scoring import frame_table
 
     ds = open_dataset(small_book)
     uv, _ = ds.contours()
@@ -1098,8 +1100,8 @@ def test_frame_table_with_few_or_no_visible_samples(small_book):
 def test_frame_table_columns_without_a_tracker_or_a_planar_target(small_book):
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.api import TrackStep
+    from vsreplay.replay.evaluation import frame_table
     from vsreplay.replay.runner import Protocol, run_tracker
-    from vsreplay.replay.scoring import frame_table
 
     ds = open_dataset(small_book)
     uv, _ = ds.contours()
@@ -1190,28 +1192,29 @@ def test_run_json_of_a_scored_dataset(small_book, tmp_path):
 #   mutmut_36 to _45 (when and on what release_pages runs): memory only; release_pages
 #     skips arrays that are not memory-mapped (None included) and changes no value
 #   mutmut_119, _143 (1001.0 * elapsed): 0.1 % of a wall-clock time, below its jitter
-# scoring._FeatureTruth
+# evaluation._FeatureTruth
 #   __init__ mutmut_3 self.ref_uv = None: the attribute is never read
 #   __init__ mutmut_17, _22, _24 and thetau mutmut_4, _7 (fewer or no desired points for
 #     decompose_homography): the points only veto solutions behind a camera, and the
 #     normal hint alone picks the physical one (with and without the points, the same
 #     rotation for each of 40 000 random desired/current pose pairs, tilted planes too)
-# scoring.frame_table
+# evaluation.frame_table
 #   mutmut_16 to _25: release_pages again (memory only)
 #   mutmut_66, _67 (!= "XXskipXX"): a skipped frame's contour is NaN, so it takes the
 #     no-contour branch anyway
 #   mutmut_77, _84 (contour error with 0 or 1 visible samples): no segment has two
 #     visible ends, and contour_to_curve_error returns NaN before using the points
 #   mutmut_114 homography_to_truth(..., None): its third argument is not used
-# scoring._feature_errors mutmut_24 thetau None: pandas stores it as NaN (float column)
-# scoring._col mutmut_3, stage_timing mutmut_13 (to_numpy(dtype=None)): the columns are
+# evaluation._feature_errors mutmut_24 thetau None: pandas stores it as NaN (float column)
+# evaluation._col mutmut_3, stage_timing mutmut_13 (to_numpy(dtype=None)): the columns are
 #   float64 already (frame_table writes floats, NaN where none)
-# scoring.summarize
+# evaluation.summarize
 #   mutmut_4 (df[df["scored"]] for an empty table too): it is the empty table
 #   mutmut_185, _218 (_mean of nothing): _mean returns None for no values
 #   mutmut_293 (realtime_drops of no steps): it is 0
 #   mutmut_311 (/ max(len(steps), 2)): with one step nothing can be dropped (0 / 1 = 0 / 2)
-# scoring.pooled mutmut_4, _6, _7 (concat without ignore_index): summarize selects rows
+# runfolder.pooled mutmut_4, _6, _7 (concat without ignore_index): summarize selects rows
 #   by masks built from the same frame, so a repeated index changes nothing
-# scoring._dataset_run mutmut_67, _69, _70 (UNITS.get default): every summary key has a
-#   unit (test_summary_by_hand), the default is never used
+# runfolder.run_document, UNITS.get default (mutmut_67, _69, _70 of scoring._dataset_run,
+#   where the document was built then): every summary key has a unit
+#   (test_summary_by_hand), the default is never used

@@ -11,8 +11,10 @@ from vsreplay.cli import main
 from vsreplay.dataset import open_dataset
 from vsreplay.replay import metrics
 from vsreplay.replay.api import TrackStep
+from vsreplay.replay.evaluation import frame_table, summarize
+from vsreplay.replay.runfolder import read_run
 from vsreplay.replay.runner import Protocol, run_tracker
-from vsreplay.replay.scoring import frame_table, read_run, score_dataset, summarize
+from vsreplay.replay.scoring import score_dataset
 
 
 def test_contour_to_curve_error_hand_values():

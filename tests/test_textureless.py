@@ -269,8 +269,8 @@ def test_a_plain_disc_on_a_box_is_tracked_without_sliding(tmp_path):
     """The hard case of the issue, short: no failure, the three unseen directions held,
     the samples keep their spacing along the rim."""
     from vsreplay.dataset import open_dataset
+    from vsreplay.replay.evaluation import frame_table
     from vsreplay.replay.runner import run_tracker
-    from vsreplay.replay.scoring import frame_table
     from vsreplay.synth.generate import generate, with_image_size
 
     spec, path = load_scenario("disc-on-box", ["frames=40"])
@@ -385,8 +385,8 @@ def test_points_on_a_shadow_do_not_carry_a_plain_card_off_in_a_jerk(tmp_path):
     correlation of the surroundings tried too, the better-supported kept) the seed
     tracker failed 5 times in these 120 frames."""
     from vsreplay.dataset import open_dataset
+    from vsreplay.replay.evaluation import frame_table
     from vsreplay.replay.runner import run_tracker
-    from vsreplay.replay.scoring import frame_table
     from vsreplay.synth.generate import generate, with_image_size
 
     spec, path = load_scenario("card-plain-shadows")

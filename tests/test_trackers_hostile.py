@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from vsreplay.cli import main
-from vsreplay.replay.scoring import read_run
+from vsreplay.replay.runfolder import read_run
 
 HERE = Path(__file__).parent
 FRAMES = 5  # small_book

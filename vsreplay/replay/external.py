@@ -163,8 +163,8 @@ def results_entry(path, ds, name, fmt="auto"):
     """The registry entry that plays back results file ``path`` on dataset ``ds`` (read
     and checked now: a bad file fails before any work). Untimed: its step times are not
     the tracker's."""
+    from vsreplay.replay.evaluation import true_corners
     from vsreplay.replay.registry import Capabilities, TrackerEntry
-    from vsreplay.replay.scoring import true_corners
 
     corners0 = true_corners(ds.truth().iloc[0].to_dict())
     results = ExternalResults(path, ds.n_frames, ds.n_samples, corners0, name, fmt)

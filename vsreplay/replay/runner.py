@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsreplay.dataset.reader import release_pages
-from vsreplay.geometry.homography import normalize
 from vsreplay.replay.api import INIT, LOST, SKIP
 from vsreplay.replay.deadline import TrackerTimeout, deadline
 from vsreplay.replay.metrics import alignment_error
+from vsreplay.replay.truth import RELEASE_EVERY, rotation_symmetric
 
 
 @dataclass(frozen=True)
@@ -39,16 +39,6 @@ def visible_error(contour, truth_uv, flags, symmetric=False):
     contour (none, of another sample count, not finite) or fewer than 2 visible samples
     (a failure). See :func:`vsreplay.replay.metrics.alignment_error`."""
     return alignment_error(contour, truth_uv, flags, symmetric)
-
-
-def rotation_symmetric(dataset):
-    """Whether the dataset's target looks the same turned about its centre (a disc: the
-    manifest's ``target.symmetry`` is ``"rotation"``)."""
-    manifest = getattr(dataset, "manifest", None) or {}
-    return manifest.get("target", {}).get("symmetry") == "rotation"
-
-
-RELEASE_EVERY = 32  # frames between drops of memory-mapped pages (peak: 32 frames of them)
 
 
 def as_session(tracker, fps=25.0, camera=None):
@@ -235,11 +225,3 @@ def _contour_problem(contour, n):
     if not np.all(np.isfinite(contour)):
         return "contour not finite (NaN or inf)"
     return None
-
-
-def homography_to_truth(H_init2cur, G_ref2init, G_ref2cur):
-    """Compare a tracker's homography with the truth in reference-view pixels.
-
-    Returns the tracker's estimate of ``G_ref2cur`` (3, 3) = ``H_init2cur @ G_ref2init``.
-    """
-    return normalize(np.asarray(H_init2cur) @ np.asarray(G_ref2init))

@@ -117,7 +117,7 @@ def tracker_entry(job, name):
 def _valid_run(path, dataset, tracker):
     from vsreplay.errors import VsreplayError
     from vsreplay.fileio import sha256_file
-    from vsreplay.replay.scoring import is_run_folder, read_run
+    from vsreplay.replay.runfolder import is_run_folder, read_run
 
     if not is_run_folder(path):
         return False
@@ -217,8 +217,9 @@ def _dataset_inputs(dataset):
 def _score(job, dataset, tracker, root):
     from vsreplay.dataset import open_dataset
     from vsreplay.outputs import record_digest
+    from vsreplay.replay.runfolder import read_run
     from vsreplay.replay.runner import Protocol
-    from vsreplay.replay.scoring import read_run, score_dataset
+    from vsreplay.replay.scoring import score_dataset
 
     key = job["score_keys"][tracker]
     path = Path(root) / "runs" / key

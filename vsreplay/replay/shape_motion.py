@@ -1,0 +1,230 @@
+"""The seed tracker's motion measurements beyond the paper: interior points, phase correlation."""
+
+import cv2
+import numpy as np
+
+from vsreplay.geometry.homography import apply_homography
+from vsreplay.replay import colour, kalman
+
+#: 99.9th percentile of OpenCV's corner response (cornerMinEigenVal, 3x3 block, 3x3
+#: Sobel) on pure Gaussian noise of unit standard deviation (gray levels), measured on
+#: 300x300 noise images at sigma 1, 1.5 and 3: 2.8e-5 sigma^2
+NOISE_MIN_EIG_P999 = 2.8e-5
+
+_LAPLACE_3x3 = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+
+
+def noise_sigma(gray):
+    """Robust estimate of an image's noise standard deviation, gray levels: the median
+    absolute response of Immerkaer's 3x3 operator (gain 6 on white noise) as a Gaussian's
+    sigma, so that edges and texture, which touch few pixels, do not count."""
+    r = cv2.filter2D(gray.astype(np.float32), -1, _LAPLACE_3x3)[1:-1, 1:-1]
+    return float(1.4826 * np.median(np.abs(r)) / 6.0) if r.size else 0.0
+
+
+# the points' homography measures the whole current shape vector X_k of the state
+# [X_k, X_k-1]
+_SHAPE_ROWS = np.hstack([np.eye(6), np.zeros((6, 6))])
+
+
+class _ImageMotion:
+    """Methods of :class:`~vsreplay.replay.shape_tracker.ShapeTracker` (a mixin: they read
+    and set its state) that measure the target's image motion between the prediction and
+    the edge search: interior points (corners, Lucas-Kanade, USAC) and the phase
+    correlation of the target's surroundings."""
+
+    def _detect_points(self, gray, H):
+        """Add corners inside the current contour (eroded); their template coordinates
+        come through ``H^-1`` (beyond the paper: texture pins what edges leave free)."""
+        c = self.cfg
+        need = c.max_points - len(self.pt_cur)
+        if need < 8:
+            return
+        contour = apply_homography(H, self.template)
+        h, w = gray.shape
+        x0, y0 = np.clip(np.floor(contour.min(axis=0)).astype(int), 0, [w - 1, h - 1])
+        x1, y1 = np.clip(np.ceil(contour.max(axis=0)).astype(int) + 1, 1, [w, h])
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            return
+        # corners of the target's bounding box only: the corner response of the whole
+        # image costs 3-4 ms at 640x480
+        g8 = self._g8[y0:y1, x0:x1]
+        mask = np.zeros(g8.shape, np.uint8)
+        cv2.fillPoly(mask, [np.round(contour - [x0, y0]).astype(np.int32)], 255)
+        k = 2 * c.point_erode_px + 1
+        mask = cv2.erode(mask, np.ones((k, k), np.uint8))
+        for q in self.pt_cur - [x0, y0]:  # keep away from the points already tracked
+            cv2.circle(mask, (round(q[0]), round(q[1])), round(c.point_min_distance_px), 0, -1)
+        # corners that sensor noise alone could make are not texture (a plain disc has
+        # only those): the weakest corner kept is point_min_noise_ratio times the 99.9th
+        # percentile of what noise gives (goodFeaturesToTrack's quality is only relative)
+        response = cv2.cornerMinEigenVal(g8, 3, 3)
+        strongest = float(response[mask > 0].max()) if mask.any() else 0.0
+        if self._noise_sigma is None:  # the sensor's: measured once, on the first search
+            self._noise_sigma = noise_sigma(g8)
+        floor = c.point_min_noise_ratio * NOISE_MIN_EIG_P999 * self._noise_sigma ** 2
+        if strongest <= floor:
+            return
+        found = cv2.goodFeaturesToTrack(g8, need, max(0.01, floor / strongest),
+                                        c.point_min_distance_px, mask=mask)
+        if found is None:
+            return
+        found = found + np.array([x0, y0], np.float32)
+        q = found.reshape(-1, 2).astype(np.float64)
+        if self._colour_active() and c.colour_points:
+            q = q[self._colour_around(q)]
+            if len(q) == 0:
+                return
+        p = apply_homography(np.linalg.inv(H), q)
+        self.pt_cur = np.vstack([self.pt_cur, q])
+        self.pt_template = np.vstack([self.pt_template, p])
+
+    def _colour_around(self, q):
+        """Which image points ``q`` (P, 2) px have the plain target's colour (the median of
+        the first image's just inside its outline) in the 5x5 px around them."""
+        c = self.cfg
+        return colour.colour_match(colour.box_colour(self._rgb, q, 2),
+                                   np.median(self._colour_ref, axis=0) * self._gain,
+                                   c.colour_chroma_tol,
+                                   c.colour_ratio_min, c.colour_ratio_max)
+
+    def _flow_points(self, x_prev):
+        """Lucas-Kanade flow of the interior points (an optional forward-backward check);
+        True when at least 8 survive.
+
+        The flow starts from where the predicted shape vector puts each point and runs on
+        the part of the images around the points only: the image pyramids LK builds cost
+        in proportion to their area (0.7 ms for 640x480, most of the whole flow)."""
+        c = self.cfg
+        if len(self.pt_cur) < 8:
+            return False
+        guess = apply_homography(self._affine_increment(self.kf.x[:6], x_prev), self.pt_cur)
+        h, w = self._g8.shape
+        both = np.vstack([self.pt_cur, guess])
+        x0, y0 = np.clip(np.floor(both.min(axis=0) - c.flow_margin_px), 0, [w, h]).astype(int)
+        x1, y1 = np.clip(np.ceil(both.max(axis=0) + c.flow_margin_px), 0, [w, h]).astype(int)
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            return False
+        a = self._prev_g8[y0:y1, x0:x1]
+        b = self._g8[y0:y1, x0:x1]
+        origin = np.array([x0, y0], np.float64)
+        p0 = (self.pt_cur - origin).astype(np.float32).reshape(-1, 1, 2)
+        p1 = (guess - origin).astype(np.float32).reshape(-1, 1, 2)
+        lk = {"winSize": (c.flow_window_px, c.flow_window_px), "maxLevel": c.flow_levels,
+              "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT,
+                           c.flow_iterations, c.flow_eps_px)}
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, p1, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+                                              **lk)
+        ok = st1.ravel() == 1
+        if c.point_fb_px > 0:  # forward-backward check
+            p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **lk)
+            fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1)
+            ok &= (st2.ravel() == 1) & (fb < c.point_fb_px)
+        self.pt_cur = (p1.reshape(-1, 2).astype(np.float64) + origin)[ok]
+        self.pt_template = self.pt_template[ok]
+        return len(self.pt_cur) >= 8
+
+    def _points_update(self):
+        """The points' homography from the template (USAC) as a measurement of the
+        whole shape vector: the affine fit of the template contour it maps. (Template to
+        image, not frame to frame: an increment would carry the last frame's error on,
+        and under occlusion that drifts -- occlusion-sweep failed 0.9 times per 100
+        frames with a robust affine increment, never with this.)"""
+        H, inl = cv2.findHomography(self.pt_template, self.pt_cur, cv2.USAC_FAST, 2.0)
+        if H is None or inl is None or inl.sum() < 8:
+            return
+        z = self._shape_of(apply_homography(H, self.template))
+        c = self.cfg
+        var = np.array([c.point_sigma_px ** 2] * 2 + [c.point_deformation_sigma ** 2] * 4)
+        self.kf.x, self.kf.P, _, _ = kalman.update_information(
+            self.kf.x, self.kf.P, z, _SHAPE_ROWS, var)
+
+    def _prune_and_refill_points(self, gray, H):
+        """Drop points that disagree with the matched homography (on an occluder, or
+        drifted), and top the set up when it has thinned to ``point_refill_fraction``."""
+        if len(self.pt_cur):
+            mapped = apply_homography(H, self.pt_template)
+            err = np.linalg.norm(mapped - self.pt_cur, axis=1)
+            keep = err < self.cfg.point_drop_px
+            # the kept points go on from where the flow put them: moving them onto the
+            # homography would let it drift, unpinned, where edges leave it free
+            # (occlusion-sweep, mean error: 0.27 px as is, 1.46 px when moved)
+            self.pt_cur, self.pt_template = self.pt_cur[keep], self.pt_template[keep]
+        if len(self.pt_cur) < self.cfg.point_refill_fraction * self.cfg.max_points:
+            if self._plain and self._idle_searches % self.cfg.plain_detect_every:
+                self._idle_searches += 1
+                return
+            before = len(self.pt_cur)
+            self._detect_points(gray, H)
+            self._idle_searches = int(self._plain and len(self.pt_cur) == before)
+
+    def _coarse_update(self, gray, x_prev, baseline=None, check_px=None):
+        """Image motion of the target's neighbourhood since the last frame, by phase
+        correlation at ``coarse_scale``, as a measurement of the translation (beyond
+        the paper: it keeps erratic hand-held and fast motion inside the search lines).
+        Where it moves the contour more than ``check_px`` (default
+        ``coarse_check_px``) from the prediction, it is applied only when at least
+        ``baseline`` normals (default: as many as at the prediction) find an edge at
+        the moved contour; returns whether it was applied."""
+        c = self.cfg
+        pts, _ = self._contour(x_prev, x_prev)
+        h, w = gray.shape
+        x0, y0 = np.maximum(pts.min(axis=0) - c.coarse_margin_px, 0).astype(int)
+        x1, y1 = np.minimum(pts.max(axis=0) + c.coarse_margin_px, [w, h]).astype(int)
+        if x1 - x0 < 32 or y1 - y0 < 32:
+            return False
+        a, b = (cv2.resize(g[y0:y1, x0:x1].astype(np.float32), None, fx=c.coarse_scale,
+                           fy=c.coarse_scale, interpolation=cv2.INTER_AREA)
+                for g in (self._prev_g8, gray))
+        win = cv2.createHanningWindow(a.shape[::-1], cv2.CV_32F)
+        (dx, dy), response = cv2.phaseCorrelate(a, b, win)
+        if response < c.coarse_min_response:
+            return False
+        z = x_prev[:2] + np.array([dx, dy]) / c.coarse_scale
+        # the neighbourhood's motion is not always the target's (a moving shadow across a
+        # plain card, clutter moving on its own): kept only if the target's own edges
+        # agree with it at least as well
+        moved = self.kf.x[:6].copy()
+        moved[:2] = z
+        check_px = c.coarse_check_px if check_px is None else check_px
+        if np.max(np.abs(z - self.kf.x[:2])) > check_px:
+            if baseline is None:
+                at_moved, baseline = self._edge_support(gray, x_prev, moved, self.kf.x[:6])
+            else:
+                (at_moved,) = self._edge_support(gray, x_prev, moved)
+            if at_moved < baseline:
+                return False
+        H = np.zeros((2, 12))
+        H[0, 0] = H[1, 1] = 1.0
+        self.kf.x, self.kf.P, _, _ = kalman.update_information(
+            self.kf.x, self.kf.P, z, H, np.full(2, c.coarse_sigma_px ** 2))
+        return True
+
+    def _recheck_motion(self, gray, x_prev, predicted, measured):
+        """Called when the interior points' motion left fewer of the outline's normals on
+        an edge (``measured``, the edge measurement at it) than
+        ``coarse_recheck_fraction`` of the last match had (points on a shadow's edge slide
+        along it in a jerk of the camera): the neighbourhood's motion is tried instead,
+        from the filter's prediction ``predicted`` ``(x, P)``, and kept if more normals
+        find an edge at its contour. Returns the edge measurement of the motion kept."""
+        points_state = self.kf.x, self.kf.P
+        self.kf.x, self.kf.P = (a.copy() for a in predicted)
+        if self._coarse_update(gray, x_prev, int(measured[2].sum()) + 1, check_px=0.0):
+            return self._measure(gray, x_prev)
+        self.kf.x, self.kf.P = points_state
+        return measured
+
+    def _edge_support(self, gray, x_prev, *shapes):
+        """For each shape vector in ``shapes`` (6,), the number of its contour's normals
+        (the last remainder carried) that find an edge of the target's polarity and
+        profile within ``match_half_length_px`` (one search over all their lines; on a
+        plain target, only edges with its colour inside count, as in the measurement)."""
+        pts = [self._contour(X, x_prev)[0] for X in shapes]
+        n = len(shapes)
+        points = np.vstack(pts)
+        normals = np.vstack([self._normals(p) for p in pts])
+        offset, _ = self.edges.search(
+            gray, points, normals, self.cfg.match_half_length_px, np.tile(self.polarity, n),
+            templates=np.tile(self.profiles, (n, 1)), log_ratios=np.tile(self.log_ratios, n))
+        found = np.isfinite(offset) & self._colour_ok(points, normals, offset)
+        return [int(np.count_nonzero(f)) for f in found.reshape(n, -1)]
