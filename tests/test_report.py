@@ -20,6 +20,7 @@ from helpers import make_dataset
 from vsreplay.errors import InputError
 from vsreplay.replay import metrics
 from vsreplay.reports import html as report
+from vsreplay.reports import strip
 from vsreplay.reports.html import write_report
 
 # the scorecard columns and how the report prints them (the documented formats)
@@ -348,7 +349,7 @@ def test_thumbnail_draws_truth_and_tracker_where_they_are():
     tracked = truth + np.array([0.0, 30.0])  # 30 px lower
     flags = np.zeros(len(truth), np.uint8)
     run = SimpleNamespace(contours=np.stack([tracked]), color="#1f77b4")
-    thumb, zoom = report._thumbnail(img, truth, flags, [run], 0)
+    thumb, zoom = strip._thumbnail(img, truth, flags, [run], 0)
     assert zoom is None  # the box reaches the image border: the whole frame, 320 -> 480
     assert thumb.shape == (360, 480, 3)
     s = 480 / 320
@@ -393,7 +394,7 @@ def test_format_metric():
 
 
 def test_tracker_colours_are_fixed_across_reports():
-    from vsreplay.reports.html import TRACKER_COLORS, tracker_colors
+    from vsreplay.reports.figures import TRACKER_COLORS, tracker_colors
 
     a = tracker_colors(["seed", "ecc"])
     b = tracker_colors(["klt", "ecc", "seed", "mine"])

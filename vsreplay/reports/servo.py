@@ -14,7 +14,14 @@ import cv2
 import numpy as np
 from matplotlib.figure import Figure
 
-from vsreplay.reports.html import MISSING, _mpl, _style, _svg
+from vsreplay.reports.figures import (
+    MISSING,
+    REFERENCE,
+    inline_svg,
+    mpl_text,
+    series_color,
+    style_axes,
+)
 from vsreplay.servo import metrics as servo_metrics
 
 #: The servo table, in two parts (metric, header): one table of 16 columns does not fit a
@@ -40,8 +47,6 @@ COLUMNS = tuple(c for _, group in COLUMN_GROUPS for c in group)
 #: peak is beyond (one transient would flatten every other curve); the peak is written.
 CLIP_FACTOR = 3.0
 STRIP_FRAMES = 5
-_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
-            "#7f7f7f", "#bcbd22", "#17becf")
 
 
 def _fmt(value):
@@ -67,8 +72,8 @@ def _time_figure(run, df, prefix):
     ax1, ax2, ax3 = fig.subplots(1, 3)
     names = feature_names(run, len(_cols(df, "e")))
     for c, name in zip(_cols(df, "e"), names, strict=True):
-        ax1.plot(t, df[c], lw=1.1, label=_mpl(name))
-    ax1.set(xlabel="time (s)", ylabel=f"feature error ({_mpl(run['law'].get('units', ''))})",
+        ax1.plot(t, df[c], lw=1.1, label=mpl_text(name))
+    ax1.set(xlabel="time (s)", ylabel=f"feature error ({mpl_text(run['law'].get('units', ''))})",
             title="feature errors e = s - s*")
     if len(_cols(df, "e")) <= 10:
         ax1.legend(fontsize=7, ncols=2)
@@ -84,10 +89,10 @@ def _time_figure(run, df, prefix):
     _clip(ax2, tv, lin, "mm/s")
     _clip(ax3, tv, ang, "deg/s")
     for ax in (ax1, ax2, ax3):
-        _style(ax)
+        style_axes(ax)
     ax2.legend(fontsize=8)
     ax3.legend(fontsize=8)
-    return _svg(fig, prefix)
+    return inline_svg(fig, prefix)
 
 
 def feature_names(run, k):
@@ -125,7 +130,7 @@ def _space_figure(run, df, prefix):
     us, vs = _cols(df, "p", "_u"), _cols(df, "p", "_v")
     for i, (cu, cv) in enumerate(zip(us, vs, strict=True)):
         u, v = df[cu].to_numpy(), df[cv].to_numpy()
-        color = _PALETTE[i % len(_PALETTE)] if len(us) <= 12 else "#1f77b4"
+        color = series_color(i) if len(us) <= 12 else series_color(0)
         ax.plot(u, v, lw=1.0, color=color)
         ax.plot(u[0], v[0], "o", ms=4, color=color)
         ax.plot(u[-1], v[-1], "x", ms=6, color=color)
@@ -133,18 +138,18 @@ def _space_figure(run, df, prefix):
     ax.set(xlim=(-0.1 * w, 1.1 * w), ylim=(1.1 * h, -0.1 * h), aspect="equal",
            xlabel="u (px)", ylabel="v (px)", title="image trajectories (o start, x end)")
     ax.legend(fontsize=8, loc="lower right")
-    _style(ax)
+    style_axes(ax)
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
     p = df[["cam2world_03", "cam2world_13", "cam2world_23"]].to_numpy() * 1e3
     goal = np.asarray(run["desired_cam2world"])[:3, 3] * 1e3
     ax3.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.4, label="camera path")
     ax3.plot([p[0, 0], goal[0]], [p[0, 1], goal[1]], [p[0, 2], goal[2]], "--", color="0.4",
              label="straight line")
-    ax3.scatter([0], [0], [0], marker="*", s=60, color="#d62728", label="target")
+    ax3.scatter([0], [0], [0], marker="*", s=60, color=REFERENCE, label="target")
     ax3.set(xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)",
             title="camera centre in the target frame")
     ax3.legend(fontsize=8)
-    return _svg(fig, prefix)
+    return inline_svg(fig, prefix)
 
 
 def _rect(w, h):
@@ -165,14 +170,14 @@ def _joints_figure(run, df, prefix):
     names = run.get("joint_names") or qs
     for i, c in enumerate(qs):
         ax.plot(t, (df[c].to_numpy() - qmin[i]) / (qmax[i] - qmin[i]), lw=1.2,
-                label=_mpl(names[i]))
-    ax.axhline(0.0, color="#d62728", lw=1)
-    ax.axhline(1.0, color="#d62728", lw=1)
+                label=mpl_text(names[i]))
+    ax.axhline(0.0, color=REFERENCE, lw=1)
+    ax.axhline(1.0, color=REFERENCE, lw=1)
     ax.set(xlabel="time (s)", ylabel="joint position (fraction of range)", ylim=(-0.05, 1.05),
            title="joints against their limits (red)")
     ax.legend(fontsize=8, ncols=min(len(qs), 6))
-    _style(ax)
-    return _svg(fig, prefix)
+    style_axes(ax)
+    return inline_svg(fig, prefix)
 
 
 def _measured_figure(run, df, prefix):
@@ -186,7 +191,7 @@ def _measured_figure(run, df, prefix):
     ax1, ax2 = fig.subplots(1, 2)
     if "src_tracking_error_px" in df.columns:
         err = df["src_tracking_error_px"].to_numpy()
-        ax1.plot(t, np.where(np.isfinite(err), err, np.nan), lw=1.1, color="#d62728",
+        ax1.plot(t, np.where(np.isfinite(err), err, np.nan), lw=1.1, color=REFERENCE,
                  label="tracking error")
         ax1.set(xlabel="time (s)", ylabel="px", title="tracking error along the servo path")
         axf = ax1.twinx()
@@ -204,13 +209,13 @@ def _measured_figure(run, df, prefix):
         ax1.legend(h1 + h2, l1 + l2, fontsize=7)
     for i, (c, ct) in enumerate(zip(_cols(df, "s"), _cols(df, "s_true"), strict=False)):
         ax2.plot(t, df[c] - df[ct], lw=1.0, label=f"s{i}")
-    ax2.set(xlabel="time (s)", ylabel=f"({_mpl(run['law'].get('units', ''))})",
+    ax2.set(xlabel="time (s)", ylabel=f"({mpl_text(run['law'].get('units', ''))})",
             title="measured minus true features")
     if _cols(df, "s_true"):
         ax2.legend(fontsize=7, ncols=2)
     for ax in (ax1, ax2):
-        _style(ax)
-    return _svg(fig, prefix)
+        style_axes(ax)
+    return inline_svg(fig, prefix)
 
 
 def _frame_strip(folder, df):
@@ -267,7 +272,7 @@ def _law_comparison_figure(loaded, prefix):
     fig = Figure(figsize=(11.5, 3.3), layout="constrained")
     ax1, ax2, ax3 = fig.subplots(1, 3)
     for i, (run, df) in enumerate(loaded):
-        color, label = _PALETTE[i % len(_PALETTE)], _mpl(run["name"])
+        color, label = series_color(i), mpl_text(run["name"])
         t, en = df["t_s"].to_numpy(), df["error_norm"].to_numpy()
         e0 = en[0] if np.isfinite(en[0]) and en[0] > 0 else 1.0
         ax1.semilogy(t, en / e0, lw=1.2, color=color, label=label)
@@ -286,9 +291,9 @@ def _law_comparison_figure(loaded, prefix):
         if lines:
             _clip(ax, np.concatenate(times), np.concatenate(lines), unit)
     for ax in (ax1, ax2, ax3):
-        _style(ax)
+        style_axes(ax)
     ax1.legend(fontsize=7)
-    return _svg(fig, prefix)
+    return inline_svg(fig, prefix)
 
 
 def _comparison_figure(loaded, prefix):
@@ -300,19 +305,19 @@ def _comparison_figure(loaded, prefix):
     ax.add_patch(_rect(w, h))
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
     for i, (run, df) in enumerate(loaded):
-        color = _PALETTE[i % len(_PALETTE)]
+        color = series_color(i)
         for j, (cu, cv) in enumerate(zip(_cols(df, "p", "_u"), _cols(df, "p", "_v"),
                                          strict=True)):
-            ax.plot(df[cu], df[cv], lw=0.9, color=color, label=_mpl(run["name"]) if j == 0
+            ax.plot(df[cu], df[cv], lw=0.9, color=color, label=mpl_text(run["name"]) if j == 0
                     else None)
         p = df[["cam2world_03", "cam2world_13", "cam2world_23"]].to_numpy() * 1e3
-        ax3.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.3, color=color, label=_mpl(run["name"]))
+        ax3.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.3, color=color, label=mpl_text(run["name"]))
     ax.set(xlim=(-0.1 * w, 1.1 * w), ylim=(1.1 * h, -0.1 * h), aspect="equal",
            xlabel="u (px)", ylabel="v (px)", title="image trajectories")
     ax.legend(fontsize=7)
-    _style(ax)
+    style_axes(ax)
     ax3.set(xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)", title="camera paths")
-    return _svg(fig, prefix)
+    return inline_svg(fig, prefix)
 
 
 def servo_context(loaded, folders=None, report_dir=None, progress=None):
@@ -336,7 +341,7 @@ def servo_context(loaded, folders=None, report_dir=None, progress=None):
         if progress is not None:
             progress(1)
         rows.append({
-            "id": f"servo{i}", "name": run.get("name", "?"), "color": _PALETTE[i % 10],
+            "id": f"servo{i}", "name": run.get("name", "?"), "color": series_color(i),
             "gain": control.get("gain"), "dt_s": control.get("dt_s"),
             "source_parameters": _source_parameters(run),
             "groups": [[_fmt(s.get(m)) for m, _ in group] for _, group in COLUMN_GROUPS],

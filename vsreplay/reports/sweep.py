@@ -6,10 +6,9 @@ first two axes; every number from the sweep's ``sweep.json`` statistics."""
 import numpy as np
 from matplotlib.figure import Figure
 
-from vsreplay.reports.html import MISSING, _mpl, _style, _svg
+from vsreplay.reports.figures import MISSING, inline_svg, mpl_text, style_axes, tracker_colors
 from vsreplay.sweeps.summary import HEADLINE
 
-_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
 UNITS = {"contour_error_mean_px": "px", "corner_rms_mean_px": "px", "precision_at_2px": "fraction",
          "failures_per_100_frames": "/100 frames"}
 
@@ -19,7 +18,8 @@ def _fmt(v, digits=3):
 
 
 def _colors(trackers):
-    return {t: _PALETTE[i % len(_PALETTE)] for i, t in enumerate(trackers)}
+    """Each tracker's colour: the same as in the run reports."""
+    return tracker_colors(trackers)
 
 
 def _positions(labels):
@@ -49,10 +49,10 @@ def _band_figure(rows_by_axis, value, low, high, ylabel, title, colors, prefix):
             ax.fill_between(xs, lo, hi, color=color, alpha=0.18, lw=0)
             if ticks:
                 ax.set_xticks(xs, ticks)
-        ax.set(xlabel=_mpl(name.removeprefix("axis:")), ylabel=ylabel, title=title)
+        ax.set(xlabel=mpl_text(name.removeprefix("axis:")), ylabel=ylabel, title=title)
         ax.legend(fontsize=8)
-        _style(ax)
-    return _svg(fig, prefix)
+        style_axes(ax)
+    return inline_svg(fig, prefix)
 
 
 def _heatmap_figure(heat, colors, prefix):
@@ -75,10 +75,10 @@ def _heatmap_figure(heat, colors, prefix):
             if np.isfinite(v):
                 ax.text(j, i, f"{v:.2g}", ha="center", va="center", fontsize=8,
                         color="w" if v < 0.6 * vmax else "k")
-        ax.set(xlabel=_mpl(heat["x"].removeprefix("axis:")),
-               ylabel=_mpl(heat["y"].removeprefix("axis:")), title=t)
+        ax.set(xlabel=mpl_text(heat["x"].removeprefix("axis:")),
+               ylabel=mpl_text(heat["y"].removeprefix("axis:")), title=t)
     fig.colorbar(im, ax=list(panels), label="mean contour error (px)")
-    return _svg(fig, prefix)
+    return inline_svg(fig, prefix)
 
 
 def sweep_context(doc, prefix="sw"):
