@@ -186,7 +186,7 @@ def test_the_help_lists_the_registered_trackers(capsys):
 
 
 def test_every_option_has_help():
-    from vsreplay.cli import _parser
+    from vsreplay.cliargs import build_parser as _parser
 
     def walk(p):
         for a in p._actions:

@@ -25,7 +25,7 @@ SMALL = ["camera.width=320", "camera.height=240", "camera.fx=300.0", "camera.fy=
 
 
 def test_the_papers_command_runs_the_17_truth_runs_and_not_the_rendered_ones():
-    from vsreplay.cli import _expand_servo_names
+    from vsreplay.servo.catalogue import expand_servo_names as _expand_servo_names
 
     names = _expand_servo_names(["table1-*", "table2-*", "stereo-*", "book-*", "leaf-*",
                                  "!*-rendered"])

@@ -263,7 +263,7 @@ def test_demo_reuses_a_dataset_of_the_same_spec(arena, capsys, tmp_path):
     spec, path = load_scenario("book-clean", ["frames=2", "camera.width=64",
                                               "camera.height=48", "camera.fx=60.0",
                                               "camera.fy=60.0"])
-    from vsreplay.cli import _same_dataset
+    from vsreplay.jobs import same_dataset as _same_dataset
 
     out = generate(spec, tmp_path / "d", base_dir=path.parent)
     assert _same_dataset(out, spec)

@@ -3,6 +3,8 @@
 Everything the writer, the reader, ``validate`` and the reports agree on lives here.
 """
 
+import numpy as np
+
 from vsreplay import limits
 
 FORMAT = "vsreplay-dataset"
@@ -78,3 +80,13 @@ CHANNELS = {"gray": 1, "rgb": 3}
 #: The contour arrays (``.npy``, little-endian, C order, never pickled) and their dtypes.
 CONTOUR_DTYPES = {"contours/samples_obj.npy": "<f8", "contours/uv.npy": "<f8",
                   "contours/flags.npy": "|u1", "contours/reference_uv.npy": "<f8"}
+
+
+def pose_columns(table, prefix="cam2world"):
+    """Poses ``(K, 4, 4)`` from the columns ``{prefix}_ij`` (i < 3, j < 4) of a table; the
+    last row is ``0 0 0 1``. KeyError if a column is missing."""
+    P = np.tile(np.eye(4), (len(table), 1, 1))
+    for i in range(3):
+        for j in range(4):
+            P[:, i, j] = table[f"{prefix}_{i}{j}"].to_numpy(dtype=np.float64)
+    return P

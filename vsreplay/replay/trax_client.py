@@ -43,7 +43,7 @@ from vsreplay.errors import InputError
 from vsreplay.fileio import read_document
 from vsreplay.geometry.polygon import resample_closed
 from vsreplay.replay.api import LOST, TRACKING, TrackStep
-from vsreplay.replay.registry import TRACKERS_FILE, Capabilities, TrackerEntry, TrackerSession
+from vsreplay.replay.entries import TRACKERS_FILE, Capabilities, TrackerEntry, TrackerSession
 from vsreplay.synth.spec import _format_error, _Model
 
 #: In a command, the Python interpreter running vsreplay (one with vot-trax installed).

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from vsreplay.dataset.format import pose_columns
 from vsreplay.dataset.reader import open_dataset
 from vsreplay.errors import InputError
 from vsreplay.fileio import read_bounded
@@ -142,16 +143,6 @@ def write_tum(path, t_s, cam2world, *, inputs=(), check=True):
         os.replace(tmp, path)
         return Path(path)
     return write_file_atomic(path, text, inputs=inputs, what="TUM trajectory")
-
-
-def pose_columns(table, prefix="cam2world"):
-    """Poses ``(K, 4, 4)`` from the columns ``{prefix}_ij`` (i < 3, j < 4) of a table; the
-    last row is ``0 0 0 1``. KeyError if a column is missing."""
-    P = np.tile(np.eye(4), (len(table), 1, 1))
-    for i in range(3):
-        for j in range(4):
-            P[:, i, j] = table[f"{prefix}_{i}{j}"].to_numpy(dtype=np.float64)
-    return P
 
 
 def dataset_tum(dataset_dir, out_path):

@@ -73,12 +73,12 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from vsreplay.dataset.format import pose_columns
 from vsreplay.dataset.reader import open_dataset, release_pages
 from vsreplay.errors import DatasetError, InputError, VsreplayError
 from vsreplay.fileio import sha256_file
 from vsreplay.outputs import DestinationLock, check_destination
 from vsreplay.replay.scoring import read_run
-from vsreplay.reports.exports import pose_columns
 from vsreplay.servo import spec as servo_spec
 from vsreplay.servo.runs import read_servo_run
 from vsreplay.servo.scene import scene_from_spec

@@ -2,6 +2,9 @@
 models (names, what each needs, descriptions, references), read by ``vsreplay servo list``
 without importing the numerics."""
 
+import fnmatch
+from pathlib import Path
+
 #: Every control law: name -> (needs, description, reference, feature names, per point).
 #: :mod:`vsreplay.servo.laws` gives each its features and interaction matrix.
 LAW_INFO = {
@@ -85,3 +88,29 @@ def list_servo_scenarios():
     root = servo_catalogue_dir()
     return [(p.stem, str(read_document(p, "servo spec", "toml", error=SpecError).get(
         "description", "")), p) for p in sorted(root.glob("*.toml"))]
+
+
+def expand_servo_names(names):
+    """Names with shell wildcards (``table1-*``) matched against the servo catalogue; a
+    name ``!PATTERN`` drops what it matches from those before it (``'!*-rendered'``)."""
+    from vsreplay.errors import InputError
+
+    known = [n for n, _, _ in list_servo_scenarios()]
+    out = []
+    for name in names:
+        if name.startswith("!"):
+            dropped = [n for n in out if fnmatch.fnmatch(n, name[1:])]
+            if not dropped:
+                raise InputError(f"servo scenario pattern {name!r}: drops none of "
+                                 f"{', '.join(out) or 'the names before it'}")
+            out = [n for n in out if n not in dropped]
+            continue
+        if any(c in name for c in "*?[") and not Path(name).exists():
+            hits = fnmatch.filter(known, name)
+            if not hits:
+                raise InputError(f"servo scenario pattern {name!r}: matches none of "
+                                 f"{', '.join(known)}")
+            out += hits
+        else:
+            out.append(name)
+    return out

@@ -76,15 +76,15 @@ def make_source(spec, scene, synth=None, synth_dir=None, base_dir=None):
 
 
 def config_from_spec(spec):
-    c = spec.control
-    return twin.ServoConfig(
-        gain=c.gain, interaction=c.interaction, adaptive_gain=c.adaptive_gain, dt_s=c.dt_s,
-        max_steps=c.max_steps, tolerance=c.tolerance, converge_steps=c.converge_steps,
-        diverge_factor=c.diverge_factor, max_linear_speed_m_s=c.max_linear_speed_m_s,
-        max_angular_speed_rad_s=None if c.max_angular_speed_deg_s is None
-        else float(np.deg2rad(c.max_angular_speed_deg_s)),
-        joint_limits=c.joint_limits, min_manipulability=c.min_manipulability,
-        damping=c.damping, stop_out_of_view=c.stop_out_of_view, on_lost=c.on_lost)
+    """The loop's :class:`~vsreplay.servo.twin.ServoConfig` of a servo spec: its
+    ``control`` table field by field (the one conversion: the angular speed cap in rad/s).
+    """
+    fields = spec.control.model_dump()
+    deg_s = fields.pop("max_angular_speed_deg_s")
+    fields["max_angular_speed_rad_s"] = None if deg_s is None else float(np.deg2rad(deg_s))
+    if fields["adaptive_gain"] is not None:
+        fields["adaptive_gain"] = tuple(fields["adaptive_gain"])
+    return twin.ServoConfig(**fields)
 
 
 def make_robot(spec):

@@ -87,9 +87,10 @@ def parse_servo_spec(data, source="<servo spec>"):
 
 
 
-def load_servo_spec(name_or_path, overrides=(), law=None):
+def load_servo_spec(name_or_path, overrides=(), law=None, fields=()):
     """A servo spec from a servo catalogue name, a servo TOML file, or a synth scenario
-    (name or file) with ``law`` given.
+    (name or file) with ``law`` given; ``overrides`` are ``--set KEY=VALUE`` texts,
+    ``fields`` typed ``(key path, value)`` pairs (the command line's flags), applied after.
 
     Returns
     -------
@@ -116,6 +117,7 @@ def load_servo_spec(name_or_path, overrides=(), law=None):
     elif "law" not in data:
         raise SpecError(f"{source}: no law; give --law NAME (see 'vsreplay servo list')")
     data = apply_overrides(data, [parse_override(o) for o in overrides])
+    data = apply_overrides(data, [(list(path), value) for path, value in fields])
     return parse_servo_spec(data, source), base
 
 
