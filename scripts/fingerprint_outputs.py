@@ -57,9 +57,9 @@ def file_digest(path):
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _vsreplay(*argv):
-    subprocess.run([sys.executable, "-m", "vsreplay.cli", *argv], check=True,
-                   stdout=subprocess.DEVNULL)
+def _vsreplay(*argv, check=True):
+    return subprocess.run([sys.executable, "-m", "vsreplay.cli", *argv], check=check,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode
 
 
 def generate_all(out, frames, steps):
@@ -69,14 +69,16 @@ def generate_all(out, frames, steps):
     from vsreplay.servo.catalogue import list_servo_scenarios
     from vsreplay.synth.scenarios import list_scenarios
 
-    datasets = []
-    for name, _, _ in list_scenarios():
-        _vsreplay("synth", "generate", name, "--frames", str(frames), "--quiet",
-                  "--out", str(out / "ds" / name))
-        datasets.append(str(out / "ds" / name))
     trackers = [f"--tracker={n}" for n, e in BUILTINS.items()
                 if e.capabilities.output != "points"]
-    _vsreplay("score", *datasets, *trackers, "--out", str(out / "runs"))
+    for name, _, _ in list_scenarios():
+        ds = out / "ds" / name
+        if not ds.is_dir():  # (a run cut short: the datasets it wrote are kept)
+            _vsreplay("synth", "generate", name, "--frames", str(frames), "--quiet",
+                      "--out", str(ds))
+        if _vsreplay("score", str(ds), *trackers, "--out", str(out / "runs"),
+                     check=False) == 2:  # a point target: the dot tracker's
+            _vsreplay("score", str(ds), "--tracker=dots", "--out", str(out / "runs"))
     servo = [n for n, _, _ in list_servo_scenarios()]
     _vsreplay("servo", *[n for n in servo if not n.endswith("-rendered")],
               "--out", str(out / "servo"))

@@ -20,3 +20,26 @@ def book_copy(small_book, tmp_path):
     dst = tmp_path / "book"
     shutil.copytree(small_book, dst)
     return dst
+
+
+# --------------------------------------------------------------------------- durations
+# The suite's time per test file (set-up, call and tear-down summed), printed at the end
+# of every run, so that a file that became slow is seen (the tests are flat: a file is
+# the unit a directory would be; docs/tests.md says why).
+_FILE_SECONDS = {}
+SLOWEST_FILES = 12
+
+
+def pytest_runtest_logreport(report):
+    path = report.nodeid.split("::", 1)[0]
+    _FILE_SECONDS[path] = _FILE_SECONDS.get(path, 0.0) + report.duration
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not _FILE_SECONDS:
+        return
+    total = sum(_FILE_SECONDS.values())
+    terminalreporter.section(f"time per test file (s), the {SLOWEST_FILES} slowest")
+    for path, seconds in sorted(_FILE_SECONDS.items(), key=lambda kv: -kv[1])[:SLOWEST_FILES]:
+        terminalreporter.write_line(f"{seconds:8.1f}  {100 * seconds / total:4.1f} %  {path}")
+    terminalreporter.write_line(f"{total:8.1f}  in all, {len(_FILE_SECONDS)} files")

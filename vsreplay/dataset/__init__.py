@@ -14,7 +14,7 @@ Layout of a dataset folder::
     contours/uv.npy         (T, N, 2) float64, px: the samples projected in each frame
     contours/flags.npy      (T, N) uint8: bit 1 occluded, bit 2 outside the image
     contours/reference_uv.npy  (N, 2) float64, px: the samples in the reference view
-    masks/000000.png        optional, uint8: 1 where the target is visible
+    masks/000000.png        optional, uint8: 255 where the target is visible, else 0
 
 A dataset is written into a hidden sibling folder (``.NAME.partial-PID``) and
 renamed when whole, so a folder with a manifest is complete (see

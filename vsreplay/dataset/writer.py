@@ -21,8 +21,7 @@ def encode_png(image, compression=1, strategy="huffman"):
 
     ``strategy`` is zlib's: ``"huffman"`` (no string matching, PNG's "sub"
     row filter) is both faster and smaller than the default on rendered frames
-    with sensor noise (measured at 640x480: 9-11 ms and 450-535 KB, against
-    18-27 ms and 440-580 KB for level 1 with the default strategy and filters).
+    with sensor noise (both measured on rendered 640x480 frames when it was chosen).
     """
     if image.dtype != np.uint8 or image.ndim not in (2, 3):
         raise ValueError(f"image: expected uint8 (H, W) or (H, W, 3), got {image.dtype} "

@@ -37,9 +37,8 @@ def pose_from_thetau(translation, thetau):
 
 def thetau(rotation):
     """θu (rotation vector) of a rotation matrix, the angle in [0, π]: the same float64 bits
-    as SciPy's ``Rotation.from_matrix(rotation).as_rotvec()``, without its per-call cost
-    (about 1.3 µs against 54 µs; more in the servo loop, where the render has just emptied
-    the caches).
+    as SciPy's ``Rotation.from_matrix(rotation).as_rotvec()``, without its per-call
+    overhead (it is called every servo step).
 
     Parameters
     ----------

@@ -122,10 +122,3 @@ def point_jacobian(template_points):
     J[:, 1, 4] = x
     J[:, 0, 5] = y
     return J
-
-
-def fit_affine(src, dst):
-    """Least-squares affine map ``dst ~ A src + t`` of (M, 2) point sets: ``(A, t)``."""
-    M = np.column_stack([src, np.ones(len(src))])
-    sol = np.linalg.lstsq(M, dst, rcond=None)[0]  # (3, 2)
-    return sol[:2].T, sol[2]

@@ -27,10 +27,10 @@ but not a change of what lies beyond the edge -- an occluder sliding over the
 target has the target's interior on one side and itself on the other.
 
 Why compiled: the search runs 3-5 times a frame on ~128 lines of ~60 samples. As
-vectorised NumPy it was ~25 array calls of a few microseconds each, 0.5-0.9 ms a
-search; one loop over lines and samples takes a tenth of that
-(``bench/bench_tracker.py``). ``tests/edge_reference.py`` keeps the vectorised
-NumPy form as the reference the kernel is tested against.
+vectorised NumPy it was ~25 array calls of small arrays, each paying NumPy's call
+overhead; one compiled loop over lines and samples does the same work without it.
+``tests/edge_reference.py`` keeps the vectorised NumPy form as the reference the kernel
+is tested against.
 """
 
 from dataclasses import dataclass, field

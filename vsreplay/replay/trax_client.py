@@ -180,7 +180,7 @@ def _trax():
     """The ``trax`` package, with vot-trax 4.0.2's client fixed to log nowhere: its
     ``Client(log=False)`` hands ``None`` to ``trax_logger_setup`` (a ctypes
     ``ArgumentError``), and any Python logger is called once per character of every message
-    (4 ms a frame for a 256-vertex polygon) and, when the client is collected without
+    (``bench/bench_trax.py`` shows the cost) and, when the client is collected without
     ``quit()``, from the finaliser (a crash). A NULL logger, as the server side uses, has
     none of this."""
     import trax

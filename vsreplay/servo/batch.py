@@ -14,7 +14,7 @@ import numpy as np
 
 from vsreplay.features.points import image_points, point_interaction_matrix
 from vsreplay.geometry import se3
-from vsreplay.servo import laws as L
+from vsreplay.servo.laws import check_fits, get_law, interaction_estimate
 
 
 def _inv_poses(T):
@@ -84,11 +84,11 @@ def run_batch(scene, law_name, cfg, initial_cam2world):
     if law_name not in BATCH_LAWS:
         raise ValueError(f"law_name: expected one of {sorted(BATCH_LAWS)}, got {law_name!r}")
     law = BATCH_LAWS[law_name]
-    L.check_fits(L.get_law(law_name), scene)
+    check_fits(get_law(law_name), scene)
     T = np.array(initial_cam2world, dtype=np.float64)
     B = len(T)
     s_star, L_star, _ = law(scene, _inv_poses(scene.desired_cam2world[None]))
-    which = cfg.interaction or L.get_law(law_name).default_interaction
+    which = cfg.interaction or get_law(law_name).default_interaction
     cam = scene.camera
     active = np.ones(B, bool)
     reason = np.full(B, "step_cap", dtype=object)
@@ -133,7 +133,7 @@ def run_batch(scene, law_name, cfg, initial_cam2world):
         if not go.any():
             continue
         ig = idx[go]
-        Lh = L.interaction_estimate(L_cur[go], np.broadcast_to(L_star, L_cur[go].shape), which)
+        Lh = interaction_estimate(L_cur[go], np.broadcast_to(L_star, L_cur[go].shape), which)
         eg = e[go]
         LtL = np.einsum("bki,bkj->bij", Lh, Lh)
         Lte = np.einsum("bki,bk->bi", Lh, eg)

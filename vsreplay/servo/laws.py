@@ -53,28 +53,40 @@ from vsreplay.servo.catalogue import LAW_INFO
 INTERACTIONS = ("current", "desired", "mean")
 
 
+class StepCache:
+    """What a law's features computed from one measurement, kept for its interaction
+    matrix of the same step (the one mutable part of a :class:`Context`)."""
+
+    def __init__(self):
+        self._kept = {}
+
+    def shared(self, key, meas, compute):
+        """``compute()`` of the Measurement ``meas``, done once for the features and the
+        interaction matrix of one step: kept under ``key`` with ``meas`` itself (the same
+        object, not an equal one), recomputed for any other measurement."""
+        kept = self._kept.get(key)
+        if kept is not None and kept[0] is meas:
+            return kept[1]
+        value = compute()
+        self._kept[key] = (meas, value)
+        return value
+
+
 @dataclass(frozen=True)
 class Context:
     """What a law knows besides the current measurement: the scene, the exact desired
-    measurement and constants derived from it once; ``memo`` keeps what a law's features
-    computed from the last measurement for its interaction matrix (see :func:`_shared`)."""
+    measurement and constants derived from it once (fixed); ``cache`` keeps what a law's
+    features computed from the last measurement for its interaction matrix."""
 
     scene: object
     desired: object
     constants: dict = field(default_factory=dict)
-    memo: dict = field(default_factory=dict, compare=False, repr=False)
+    cache: StepCache = field(default_factory=StepCache, compare=False, repr=False)
 
 
 def _shared(ctx, key, meas, compute):
-    """``compute()`` of the Measurement ``meas``, done once for the features and the
-    interaction matrix of one step: kept in ``ctx.memo[key]`` with ``meas`` itself (the
-    same object, not an equal one), recomputed for any other measurement."""
-    kept = ctx.memo.get(key)
-    if kept is not None and kept[0] is meas:
-        return kept[1]
-    value = compute()
-    ctx.memo[key] = (meas, value)
-    return value
+    """``ctx.cache.shared(key, meas, compute)``: see :meth:`StepCache.shared`."""
+    return ctx.cache.shared(key, meas, compute)
 
 
 @dataclass(frozen=True)
@@ -132,11 +144,11 @@ def _ibvs_features(meas, ctx):
 
 def _ibvs_interaction(meas, s, ctx):
     if meas.points_cam is None:
-        raise _Unavailable("no depth estimate of the points")
+        raise Unavailable("no depth estimate of the points")
     return point_interaction_matrix(s, meas.points_cam[:, 2])
 
 
-class _Unavailable(Exception):
+class Unavailable(Exception):
     """A feature or interaction matrix cannot be computed from this measurement."""
 
 
@@ -243,7 +255,7 @@ def _pose_law(features, interaction):
 
     def li(meas, s, ctx):
         if meas.obj2cam is None:
-            raise _Unavailable("no pose estimate")
+            raise Unavailable("no pose estimate")
         return interaction(meas.obj2cam, ctx.desired.obj2cam)
     return f, li
 
@@ -256,7 +268,7 @@ def _pose_fp_features(meas, ctx):
 
 def _pose_fp_interaction(meas, s, ctx):
     if meas.obj2cam is None:
-        raise _Unavailable("no pose estimate")
+        raise Unavailable("no pose estimate")
     return pose_fp_interaction_matrix(meas.obj2cam, ctx.desired.obj2cam, ctx.scene.points_obj)
 
 
@@ -326,7 +338,7 @@ def _plane(meas, ctx):
     if meas.obj2cam is not None:
         return plane_coefficients(meas.obj2cam)
     if meas.G is None:
-        raise _Unavailable("no plane estimate")
+        raise Unavailable("no plane estimate")
     dec = decompose_homography(meas.G, ctx.scene.camera, ctx.constants["reference_points_px"])
     n = dec.desired2current_R @ dec.normal_desired
     d = dec.distance_ratio * ctx.constants["plane_distance_desired"]
@@ -361,7 +373,7 @@ def register(law):
     return law
 
 
-def _law(name, features, interaction, default_interaction, units, **kw):
+def _law(name, *, features, interaction, default_interaction, units, **kw):
     """Register law ``name``: its needs, description, reference and feature names are
     :data:`vsreplay.servo.catalogue.LAW_INFO`'s (what ``servo list`` shows), its numerics
     these."""
@@ -372,19 +384,27 @@ def _law(name, features, interaction, default_interaction, units, **kw):
                         feature_names=names, per_point=per_point, **kw))
 
 
-_law("ibvs", _ibvs_features, _ibvs_interaction, "current", "normalised image coordinates")
-_law("hybrid", _hybrid_features, _hybrid_interaction, "desired", "m, m, m, rad",
-     prepare=_planar_constants)
-_law("2half-d", _twohalf_features, _twohalf_interaction, "current", "1, 1, 1, rad",
-     prepare=_planar_constants)
-_law("points-depth", _depth_features, _depth_interaction, "current", "px m, px m, m")
-_law("disparity", _disparity_features, _disparity_interaction, "current", "1, 1, 1/px")
-_law("points3d", _points3d_features, _points3d_interaction, "current", "m")
-_law("pose-fp", _pose_fp_features, _pose_fp_interaction, "current", "m, rad")
-_law("pbvs", *_PBVS, "current", "m, rad")
-_law("pbvs-cto", *_PBVS_CTO, "current", "m, rad")
-_law("moments", _invariant_features, _invariant_interaction, "desired",
-     "m, m, m, 1, 1, rad", prepare=_moment_constants, error=_invariant_error)
+_law("ibvs", features=_ibvs_features, interaction=_ibvs_interaction,
+     default_interaction="current", units="normalised image coordinates")
+_law("hybrid", features=_hybrid_features, interaction=_hybrid_interaction,
+     default_interaction="desired", units="m, m, m, rad", prepare=_planar_constants)
+_law("2half-d", features=_twohalf_features, interaction=_twohalf_interaction,
+     default_interaction="current", units="1, 1, 1, rad", prepare=_planar_constants)
+_law("points-depth", features=_depth_features, interaction=_depth_interaction,
+     default_interaction="current", units="px m, px m, m")
+_law("disparity", features=_disparity_features, interaction=_disparity_interaction,
+     default_interaction="current", units="1, 1, 1/px")
+_law("points3d", features=_points3d_features, interaction=_points3d_interaction,
+     default_interaction="current", units="m")
+_law("pose-fp", features=_pose_fp_features, interaction=_pose_fp_interaction,
+     default_interaction="current", units="m, rad")
+_law("pbvs", features=_PBVS[0], interaction=_PBVS[1], default_interaction="current",
+     units="m, rad")
+_law("pbvs-cto", features=_PBVS_CTO[0], interaction=_PBVS_CTO[1],
+     default_interaction="current", units="m, rad")
+_law("moments", features=_invariant_features, interaction=_invariant_interaction,
+     default_interaction="desired", units="m, m, m, 1, 1, rad", prepare=_moment_constants,
+     error=_invariant_error)
 
 
 def get_law(name):

@@ -371,9 +371,9 @@ class FramesDataset:
 
         session = self.source.open()
         spec = session.spec
-        # deflate level 0: a rendered frame with sensor noise barely compresses (783 KB at
-        # level 1 against 901 KB stored, 640x480 RGB) and level 1 costs 14.6 ms a frame to
-        # level 0's 1.7 ms: stored, the encoding hides behind the tracker's step
+        # deflate level 0: a rendered frame with sensor noise barely compresses (a
+        # seventh smaller at level 1) and level 1 costs several times level 0's encoding:
+        # stored, the encoding hides behind the tracker's step
         self.writer = DatasetWriter(self.out_dir, self.max_frames, len(session.geom.contour_obj),
                                     stereo=session.stereo is not None, png_compression=0,
                                     png_strategy=spec.output.png_strategy)

@@ -18,8 +18,15 @@ import numpy as np
 
 from vsreplay.geometry import se3
 from vsreplay.servo import kinematics as K
-from vsreplay.servo import laws as L
 from vsreplay.servo import measure
+from vsreplay.servo.laws import (
+    INTERACTIONS,
+    Context,
+    Unavailable,
+    check_fits,
+    interaction_estimate,
+)
+from vsreplay.servo.laws import screw as law_screw
 
 STOP_REASONS = ("converged", "diverged", "out_of_view", "joint_limit", "singularity", "lost",
                 "degenerate", "step_cap")
@@ -280,16 +287,16 @@ class Controller:
     """
 
     def __init__(self, scene, law, cfg):
-        L.check_fits(law, scene)
+        check_fits(law, scene)
         self.law, self.cfg = law, cfg
         desired = measure.truth(scene, scene.desired_cam2world)
-        self.ctx = L.Context(scene, desired, law.prepare(
-            L.Context(scene, desired)) if law.prepare else {})
+        self.ctx = Context(scene, desired, law.prepare(
+            Context(scene, desired)) if law.prepare else {})
         self.s_star = law.features(desired, self.ctx)
         self.L_star = law.interaction(desired, self.s_star, self.ctx)
         self.which = cfg.interaction or law.default_interaction
-        if self.which not in L.INTERACTIONS:
-            raise ValueError(f"interaction: expected one of {L.INTERACTIONS}, got "
+        if self.which not in INTERACTIONS:
+            raise ValueError(f"interaction: expected one of {INTERACTIONS}, got "
                              f"{self.which!r}")
 
     def error(self, meas):
@@ -309,9 +316,9 @@ class Controller:
         reason ("lost": no interaction matrix; "degenerate": L̂ of too low a rank)."""
         try:
             L_cur = self.law.interaction(meas, s, self.ctx)
-        except (L._Unavailable, ValueError, np.linalg.LinAlgError):
+        except (Unavailable, ValueError, np.linalg.LinAlgError):
             return np.zeros(6), "lost"
-        v, rank = L.screw(L.interaction_estimate(L_cur, self.L_star, self.which), e,
+        v, rank = law_screw(interaction_estimate(L_cur, self.L_star, self.which), e,
                           self.cfg.gain_at(en))
         if rank < min(int(np.count_nonzero(np.isfinite(e))), 6):  # L̂ rank-deficient
             return np.zeros(6), "degenerate"

@@ -36,7 +36,7 @@ SCHEDULER_TIMEOUT_S = 10
 #: Cost model of the dry run, one core's time as a sweep worker spends it (llvmpipe on one
 #: thread, PNG encoding, truth), fitted on this project's machines: ms per generated
 #: frame = RENDER_MS_FIXED + RENDER_MS_PER_MPIX x megapixels (occlusion-sweep at 320x240:
-#: about 110 ms); ms per tracked frame per tracker.
+#: 60 + 600 x 0.077); ms per tracked frame per tracker.
 RENDER_MS_FIXED = 60.0
 RENDER_MS_PER_MPIX = 600.0
 TRACK_MS = {"seed": 3.0, "ecc": 15.0, "klt": 4.0, "orb": 12.0, "sift": 40.0}

@@ -178,10 +178,10 @@ def noise_field(shape, std, rng):
 
     Because the image is integer, ``rint(image + n) = image + rint(n)``: the noise
     is drawn as 16-bit uniform integers mapped through :func:`_noise_levels`,
-    three times faster than drawing normal floats (:func:`uniform16`, then the compiled
-    :func:`_lookup`: about 1.1 ms for a 640x480 RGB frame against 3 ms with ``rng.integers``
-    and NumPy's fancy index; the servo draws the next step's noise in a thread on the core
-    that its tracker leaves, so this is the CPU time taken from the tracker).
+    faster than drawing normal floats (:func:`uniform16`, then the compiled
+    :func:`_lookup`, against ``rng.integers`` and NumPy's fancy index; the servo draws the
+    next step's noise in a thread on the core that its tracker leaves, so this is the CPU
+    time taken from the tracker).
     """
     u = uniform16(rng, shape)
     return _lookup(_noise_levels(float(std)), u.reshape(-1)).reshape(u.shape)
@@ -205,8 +205,8 @@ def uniform16(rng, shape):
     NumPy draws full-range 16-bit integers two from each 32-bit draw and PCG64 its 32-bit
     draws two from each 64-bit one, low halves first: the 16-bit values are the raw 64-bit
     stream in little-endian order. So for a PCG64 without a buffered 32-bit half and a
-    multiple of 4 values, they are ``random_raw`` viewed as uint16 (0.4 ms for 640x480x3
-    against 0.8 ms), on a little-endian machine, and if a first call finds NumPy doing it so
+    multiple of 4 values, they are ``random_raw`` viewed as uint16 (no conversion pass), on
+    a little-endian machine, and if a first call finds NumPy doing it so
     (:func:`_raw16_is_integers`); anything else goes to ``rng.integers``.
     """
     n = int(np.prod(shape))
@@ -236,8 +236,8 @@ def _raw16_is_integers():
 @numba.njit(cache=True, nogil=True)
 def _lookup(table, u):
     """``table[u]`` of an int16 table (65536,) at uint16 indices ``u`` (N,), compiled,
-    without the GIL: int16 (N,), gray levels (0.3 ms for a 640x480 RGB frame against
-    1.9 ms for NumPy's fancy index, the same values)."""
+    without the GIL: int16 (N,), gray levels (the same values as NumPy's fancy index,
+    which holds the GIL)."""
     out = np.empty(u.size, dtype=np.int16)
     for i in range(u.size):
         out[i] = table[u[i]]
@@ -279,8 +279,8 @@ def _add_clip(image, field):
 
     The sum wraps in int16 as NumPy's ``field.copy() += image`` did (the form this
     replaces: it never wraps for a spec's noise, ``|field| <= 4.3 * 50`` levels), then is
-    clipped to [0, 255]: the same bytes; for a 640x480 RGB frame 0.2 ms against 0.5 ms
-    (NumPy's copy, add, clip and cast), in the servo loop 0.5 ms against 1.2 ms.
+    clipped to [0, 255]: the same bytes, in one pass instead of NumPy's four (copy, add,
+    clip and cast).
     """
     out = np.empty(image.size, dtype=np.uint8)
     for i in range(image.size):
