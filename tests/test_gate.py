@@ -15,14 +15,8 @@ from helpers import make_dataset
 from vsreplay.cli import main
 from vsreplay.errors import InputError
 from vsreplay.replay import metrics
-from vsreplay.reports.gate import (
-    GateResult,
-    format_text,
-    load_gate_config,
-    run_gate,
-    write_junit,
-    write_markdown,
-)
+from vsreplay.reports.gate import GateResult, load_gate_config, run_gate
+from vsreplay.reports.gate_output import format_text, write_junit, write_markdown
 
 CONFIG = """
 [metrics.contour_error_mean_px]

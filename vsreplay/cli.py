@@ -230,13 +230,8 @@ def cmd_report(args):
 
 def cmd_gate(args):
     from vsreplay.outputs import check_destination
-    from vsreplay.reports.gate import (
-        format_text,
-        load_gate_config,
-        run_gate,
-        write_junit,
-        write_markdown,
-    )
+    from vsreplay.reports.gate import load_gate_config, run_gate
+    from vsreplay.reports.gate_output import format_text, write_junit, write_markdown
 
     found, sweeps = _runs_and_sweeps(args.runs)
     runs = [*found, *sweeps]
