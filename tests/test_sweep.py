@@ -1,6 +1,7 @@
 """Sweeps: the plan, content-hashed units, the local pool and a Dask LocalCluster, resume."""
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -239,6 +240,29 @@ def test_the_sweep_report(local_sweep, tmp_path):
     assert html.count("<h3>Mean contour error over the first two axes") == 1
     # 2 paired comparisons x 4 headline metrics, one table row each
     assert html.count("<td class=\"name\">seed</td><td class=\"name\">") == 8
+
+
+def test_each_folder_is_told_by_its_kind(local_sweep, tmp_path):
+    from vsreplay.dataset.format import FORMAT
+    from vsreplay.fileio import FOLDER_KINDS, folder_kind
+
+    _, _, root, _ = local_sweep
+    units = root / "local" / "units"
+    dataset = _units(units / "datasets")[0]
+    run = next(p for p in (units / "runs").rglob("run.json")).parent
+    assert folder_kind(root / "local") == "sweep"
+    assert folder_kind(dataset) == "dataset"
+    assert folder_kind(run) == "replay run"
+    assert FOLDER_KINDS["dataset"][3] == FORMAT
+    # a document without the file beside it, a symlink, a foreign format: none of them
+    half = tmp_path / "half"
+    half.mkdir()
+    shutil.copy(run / "run.json", half / "run.json")
+    (tmp_path / "link").symlink_to(run)
+    foreign = tmp_path / "foreign"
+    shutil.copytree(dataset, foreign, ignore=shutil.ignore_patterns("frames*", "*.png"))
+    (foreign / "manifest.json").write_text('{"format": "other-dataset"}')
+    assert [folder_kind(p) for p in (half, tmp_path / "link", foreign, tmp_path)] == [None] * 4
 
 
 def test_servo_trials_as_units_of_a_sweep(tmp_path, capsys):

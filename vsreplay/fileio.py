@@ -179,6 +179,26 @@ def folder_document(folder, name, beside):
         return None
 
 
+#: How each kind of folder vsreplay writes is recognised: (document, the file beside it,
+#: the document's field and the value it must hold; None: present).
+FOLDER_KINDS = {
+    "dataset": ("manifest.json", "truth.parquet", "format", "vsreplay-dataset"),
+    "replay run": ("run.json", "frames.parquet", "metric_spec_version", None),
+    "servo run": ("run.json", "steps.parquet", "kind", "servo"),
+    "sweep": ("sweep.json", "results.parquet", "kind", "sweep"),
+}
+
+
+def folder_kind(path):
+    """Which kind of vsreplay folder ``path`` is (a key of :data:`FOLDER_KINDS`), or None
+    (not a real folder, not one of them, or not finished: its document is written last)."""
+    for kind, (name, beside, key, value) in FOLDER_KINDS.items():
+        doc = folder_document(path, name, beside)
+        if isinstance(doc, dict) and key in doc and (value is None or doc[key] == value):
+            return kind
+    return None
+
+
 def read_parquet(path, what):
     """A Parquet table as a pandas DataFrame: a regular file (not a FIFO or a device), of at
     most :data:`~vsreplay.limits.MAX_PARQUET_BYTES`, that pyarrow can read; InputError

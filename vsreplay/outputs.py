@@ -366,6 +366,29 @@ class AtomicDir:
         return False
 
 
+@contextlib.contextmanager
+def atomic_file(path, what="file"):
+    """The one temp-file-and-rename write: yields the temporary path beside ``path`` for
+    the caller to write; on leaving, renames it over ``path`` (an interruption or an error
+    removes it instead, and ``path`` is as it was). An OSError of the rename is an
+    InputError naming ``what`` and ``path``."""
+    path = Path(path)
+    tmp = path.parent / f".{path.name}.partial-{os.getpid()}"
+    try:
+        yield tmp
+        if interrupted():
+            raise KeyboardInterrupt
+        os.replace(tmp, path)
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise InputError(f"{what} {path}: cannot write: {e.strerror or e}") from None
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
 def write_file_atomic(path, data, *, inputs=(), what="file", locked=False):
     """Write ``data`` (bytes or str, UTF-8) to the file ``path`` whole or not at all.
 
@@ -380,22 +403,10 @@ def write_file_atomic(path, data, *, inputs=(), what="file", locked=False):
     if os.path.lexists(path) and not path.is_file():
         raise InputError(f"{what} {path}: exists and is not a file; refusing to replace it")
     payload = data.encode("utf-8") if isinstance(data, str) else bytes(data)
-    with contextlib.nullcontext() if locked else DestinationLock(path, what):
-        tmp = path.parent / f".{path.name}.partial-{os.getpid()}"
-        try:
-            with open(tmp, "xb") as f:
-                f.write(payload)
-            if interrupted():
-                raise KeyboardInterrupt
-            os.replace(tmp, path)
-        except OSError as e:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
-            raise InputError(f"{what} {path}: cannot write: {e.strerror or e}") from None
-        except BaseException:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
-            raise
+    with contextlib.nullcontext() if locked else DestinationLock(path, what), \
+            atomic_file(path, what) as tmp:
+        with open(tmp, "xb") as f:
+            f.write(payload)
     return path
 
 

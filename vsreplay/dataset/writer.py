@@ -6,9 +6,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vsreplay.dataset.format import FORMAT, frame_name
+from vsreplay.dataset.format import frame_name
 from vsreplay.errors import DatasetError, InputError
-from vsreplay.fileio import sha256_bytes, sha256_file
+from vsreplay.fileio import folder_kind, sha256_bytes, sha256_file
 from vsreplay.outputs import MARKER, AtomicDir, check_destination
 
 _PNG_STRATEGIES = {"default": cv2.IMWRITE_PNG_STRATEGY_DEFAULT,
@@ -38,14 +38,9 @@ def encode_png(image, compression=1, strategy="huffman"):
 
 
 def is_dataset(path):
-    """Whether ``path`` is a complete vsreplay dataset folder (a manifest of this format)."""
-    mpath = Path(path) / "manifest.json"
-    if Path(path).is_symlink() or not mpath.is_file() or mpath.stat().st_size > 64 << 20:
-        return False
-    try:
-        return json.loads(mpath.read_text()).get("format") == FORMAT
-    except (OSError, UnicodeDecodeError, ValueError, AttributeError, RecursionError):
-        return False
+    """Whether ``path`` is a complete vsreplay dataset folder (a manifest of this format,
+    written last: :func:`vsreplay.fileio.folder_kind`)."""
+    return folder_kind(path) == "dataset"
 
 
 def check_dataset_destination(out_dir, force=False, inputs=()):

@@ -33,7 +33,7 @@ from vsreplay.dataset.format import pose_columns
 from vsreplay.dataset.reader import open_dataset
 from vsreplay.errors import InputError
 from vsreplay.fileio import read_bounded
-from vsreplay.outputs import write_file_atomic
+from vsreplay.outputs import atomic_file, write_file_atomic
 from vsreplay.servo.runs import read_servo_run
 
 HEADER = ("# t tx ty tz qx qy qz qw  (s; m; unit quaternion, Hamilton, scalar last, qw >= 0)"
@@ -136,11 +136,8 @@ def write_tum(path, t_s, cam2world, *, inputs=(), check=True):
     """
     text = tum_text(t_s, cam2world, where=str(path))
     if not check:  # the caller writes into the partial folder of the run it is creating
-        import os
-
-        tmp = Path(path).parent / f".{Path(path).name}.partial-{os.getpid()}"
-        tmp.write_text(text)
-        os.replace(tmp, path)
+        with atomic_file(path, "TUM trajectory") as tmp:
+            tmp.write_text(text)
         return Path(path)
     return write_file_atomic(path, text, inputs=inputs, what="TUM trajectory")
 

@@ -77,7 +77,7 @@ from vsreplay.dataset.format import pose_columns
 from vsreplay.dataset.reader import open_dataset, release_pages
 from vsreplay.errors import DatasetError, InputError, VsreplayError
 from vsreplay.fileio import sha256_file
-from vsreplay.outputs import DestinationLock, check_destination
+from vsreplay.outputs import DestinationLock, atomic_file, check_destination
 from vsreplay.replay.scoring import read_run
 from vsreplay.servo import spec as servo_spec
 from vsreplay.servo.runs import read_servo_run
@@ -151,8 +151,7 @@ def rrd_file(out_path, inputs, recording_id, check=True):
     """
     path = Path(out_path)
     _check_out(path, inputs, check)
-    with DestinationLock(path, "recording"):
-        tmp = path.parent / f".{path.name}.partial-{os.getpid()}"
+    with DestinationLock(path, "recording"), atomic_file(path, "recording") as tmp:
         rec = rr.RecordingStream(application_id=APPLICATION_ID, recording_id=recording_id)
         if not rec.is_enabled():
             raise InputError("recording: rerun logging is disabled (the RERUN environment "
@@ -166,16 +165,8 @@ def rrd_file(out_path, inputs, recording_id, check=True):
                 raise InputError(f"recording {path}: cannot write: {e}") from None
             yield rec
             rec.flush()
-        except BaseException:
+        finally:
             rec.disconnect()
-            tmp.unlink(missing_ok=True)
-            raise
-        rec.disconnect()
-        try:
-            os.replace(tmp, path)
-        except OSError as e:
-            tmp.unlink(missing_ok=True)
-            raise InputError(f"recording {path}: cannot write: {e.strerror or e}") from None
 
 
 class _Timeline:

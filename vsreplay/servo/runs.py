@@ -21,7 +21,7 @@ import pandas as pd
 
 import vsreplay
 from vsreplay.errors import InputError
-from vsreplay.fileio import folder_document, read_document, read_parquet
+from vsreplay.fileio import folder_kind, read_document, read_parquet
 from vsreplay.outputs import AtomicDir, json_text, replace_if
 from vsreplay.servo import laws, measure, metrics, twin
 from vsreplay.servo import spec as servo_spec
@@ -272,8 +272,7 @@ def run_to_folder(spec, base_dir, out_dir, *, replace=False, inputs=(), progress
 
 def is_servo_run(path):
     """Whether ``path`` is a servo run folder (run.json of kind "servo", steps.parquet)."""
-    doc = folder_document(path, "run.json", "steps.parquet")
-    return doc is not None and doc.get("kind") == "servo"
+    return folder_kind(path) == "servo run"
 
 
 def read_servo_run(path):

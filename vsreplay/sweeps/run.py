@@ -20,14 +20,13 @@ and the sweep folder on a shared file system (the units write there).
 
 import hashlib
 import json
-import os
 import time
 from pathlib import Path
 
 import pandas as pd
 
 from vsreplay.errors import InputError
-from vsreplay.outputs import check_destination, json_text, write_file_atomic
+from vsreplay.outputs import atomic_file, check_destination, json_text, write_file_atomic
 from vsreplay.sweeps import units
 from vsreplay.sweeps.spec import combinations, sequence_spec
 
@@ -383,9 +382,8 @@ def results_frame(rows, by="tracker"):
 
 
 def _write_parquet(df, path):
-    tmp = path.parent / f".{path.name}.partial-{os.getpid()}"
-    df.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
+    with atomic_file(path, "sweep results") as tmp:
+        df.to_parquet(tmp, index=False)
 
 
 def write_results(out, spec, jobs, rows, seconds, executor):
@@ -427,10 +425,9 @@ def write_results(out, spec, jobs, rows, seconds, executor):
 
 def is_sweep(path):
     """Whether ``path`` is a finished sweep folder (sweep.json of kind "sweep", results)."""
-    from vsreplay.fileio import folder_document
+    from vsreplay.fileio import folder_kind
 
-    doc = folder_document(path, "sweep.json", "results.parquet")
-    return doc is not None and doc.get("kind") == "sweep"
+    return folder_kind(path) == "sweep"
 
 
 def read_sweep(path):
