@@ -5,7 +5,7 @@ Usage::
     .venv/bin/python scripts/fingerprint_outputs.py OUT [--frames N] [--steps N]
 
 generates every catalogue scenario (``--frames`` each), scores every built-in contour
-tracker on them, runs every servo scenario (the rendered ones capped at ``--steps``) and
+tracker on those with an outline, runs every servo scenario (the rendered ones capped at ``--steps``) and
 writes ``OUT/fingerprint.txt``: one line per file written, its SHA-256 with what differs
 from run to run taken out (timings, wall-clock dates, absolute paths, versions of the
 package). Run it before and after a change, from each tree, and ``diff`` the two files.
@@ -76,9 +76,10 @@ def generate_all(out, frames, steps):
         if not ds.is_dir():  # (a run cut short: the datasets it wrote are kept)
             _vsreplay("synth", "generate", name, "--frames", str(frames), "--quiet",
                       "--out", str(ds))
+        # a point target (no outline) is refused with exit 2: the servo runs cover it
         if _vsreplay("score", str(ds), *trackers, "--out", str(out / "runs"),
-                     check=False) == 2:  # a point target: the dot tracker's
-            _vsreplay("score", str(ds), "--tracker=dots", "--out", str(out / "runs"))
+                     check=False) not in (0, 2):
+            raise RuntimeError(f"score {ds}: failed")
     servo = [n for n, _, _ in list_servo_scenarios()]
     _vsreplay("servo", *[n for n in servo if not n.endswith("-rendered")],
               "--out", str(out / "servo"))

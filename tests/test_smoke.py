@@ -171,7 +171,7 @@ def test_distributed_local_cluster_computes_a_known_sum():
 
     n = 100
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                                  dashboard_address=None) as cluster, \
+                                  dashboard_address=":0") as cluster, \
             distributed.Client(cluster) as client:
         squares = client.map(_square, range(n))
         total = client.submit(sum, squares).result(timeout=60)

@@ -144,7 +144,7 @@ def test_a_dask_local_cluster_gives_the_same_bytes(local_sweep, tmp_path):
     distributed = pytest.importorskip("distributed")
     spec, base, root, _ = local_sweep
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None, host="127.0.0.1") as cluster, \
+                                  dashboard_address=":0", host="127.0.0.1") as cluster, \
             distributed.Client(cluster) as client:
         doc = run_sweep(spec, base, tmp_path / "dask", scheduler=client)
     assert doc["counts"] == {"computed": 54}

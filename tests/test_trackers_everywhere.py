@@ -104,7 +104,7 @@ def test_a_sweep_of_brought_in_trackers_is_the_same_on_the_pool_and_on_dask(swee
     local = run_sweep(spec, base, tmp_path / "local", workers=2)
     assert local["counts"] == {"computed": 4}, local["failures"]
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None, host="127.0.0.1") as cluster, \
+                                  dashboard_address=":0", host="127.0.0.1") as cluster, \
             distributed.Client(cluster) as client:
         dask = run_sweep(spec, base, tmp_path / "dask", scheduler=client)
     assert dask["counts"] == {"computed": 4}, dask["failures"]
