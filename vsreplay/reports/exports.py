@@ -29,10 +29,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from vsreplay.dataset.format import pose_columns
 from vsreplay.dataset.reader import open_dataset
 from vsreplay.errors import InputError
 from vsreplay.fileio import read_bounded
-from vsreplay.outputs import write_file_atomic
+from vsreplay.outputs import atomic_file, write_file_atomic
 from vsreplay.servo.runs import read_servo_run
 
 HEADER = ("# t tx ty tz qx qy qz qw  (s; m; unit quaternion, Hamilton, scalar last, qw >= 0)"
@@ -135,23 +136,10 @@ def write_tum(path, t_s, cam2world, *, inputs=(), check=True):
     """
     text = tum_text(t_s, cam2world, where=str(path))
     if not check:  # the caller writes into the partial folder of the run it is creating
-        import os
-
-        tmp = Path(path).parent / f".{Path(path).name}.partial-{os.getpid()}"
-        tmp.write_text(text)
-        os.replace(tmp, path)
+        with atomic_file(path, "TUM trajectory") as tmp:
+            tmp.write_text(text)
         return Path(path)
     return write_file_atomic(path, text, inputs=inputs, what="TUM trajectory")
-
-
-def pose_columns(table, prefix="cam2world"):
-    """Poses ``(K, 4, 4)`` from the columns ``{prefix}_ij`` (i < 3, j < 4) of a table; the
-    last row is ``0 0 0 1``. KeyError if a column is missing."""
-    P = np.tile(np.eye(4), (len(table), 1, 1))
-    for i in range(3):
-        for j in range(4):
-            P[:, i, j] = table[f"{prefix}_{i}{j}"].to_numpy(dtype=np.float64)
-    return P
 
 
 def dataset_tum(dataset_dir, out_path):
