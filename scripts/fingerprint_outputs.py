@@ -5,10 +5,11 @@ Usage::
     .venv/bin/python scripts/fingerprint_outputs.py OUT [--frames N] [--steps N]
 
 generates every catalogue scenario (``--frames`` each), scores every built-in contour
-tracker on those with an outline, runs every servo scenario (the rendered ones capped at ``--steps``) and
-writes ``OUT/fingerprint.txt``: one line per file written, its SHA-256 with what differs
-from run to run taken out (timings, wall-clock dates, absolute paths, versions of the
-package). Run it before and after a change, from each tree, and ``diff`` the two files.
+tracker on those with an outline, runs every servo scenario (the rendered ones capped at
+``--steps``) and writes ``OUT/fingerprint.txt``: one line per file written, its SHA-256
+with what differs from run to run taken out (timings, wall-clock dates, absolute paths,
+digests of files that hold them). Run it before and after a change, from each tree, and
+``diff`` the two files.
 """
 
 import argparse

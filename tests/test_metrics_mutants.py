@@ -378,7 +378,7 @@ def _square_truth(T=8, N=8, step=(2.0, 1.0)):
 
 
 def _run(uv, script, flags=None, **kw):
-    from vsreplay.replay.runner import Protocol, run_tracker
+    from vsreplay.replay.runner import FailureProtocol, run_tracker
 
     _Scripted.inits = []
     init_error = kw.pop("init_error", None)
@@ -388,7 +388,7 @@ def _run(uv, script, flags=None, **kw):
         return _Scripted(script, init_error, camera)
 
     entry = TrackerEntry("scripted", factory)
-    rows, contours = run_tracker(entry, _Recording(uv, flags), Protocol(**kw),
+    rows, contours = run_tracker(entry, _Recording(uv, flags), FailureProtocol(**kw),
                                  progress=calls.append)
     return rows, contours, calls
 
@@ -519,19 +519,19 @@ def test_nees_is_recorded_from_the_trackers_shape_error():
             return float(e @ np.linalg.solve(step.covariance, e)), 2
 
     from vsreplay.replay.registry import Capabilities
-    from vsreplay.replay.runner import Protocol, run_tracker
+    from vsreplay.replay.runner import FailureProtocol, run_tracker
 
     script = {1: TrackStep(uv[1], None, covariance=P), 2: TrackStep(uv[2], None)}
     with_cov = TrackerEntry("nees", lambda: WithNees(lambda k, c0: script[k]),
                             capabilities=Capabilities(covariance=True))
-    rows, _ = run_tracker(with_cov, _Recording(uv), Protocol())
+    rows, _ = run_tracker(with_cov, _Recording(uv), FailureProtocol())
     # frame 1 moved (2, 1) px from frame 0: e^T P^-1 e = 4/4 + 1/9
     assert rows[1]["nees"] == pytest.approx(1 + 1 / 9, abs=1e-12)
     assert rows[1]["nees_dof"] == 2
     assert "nees" not in rows[2]  # no covariance in that step
     # a tracker that does not declare a covariance is not asked for its NEES
     rows, _ = run_tracker(lambda: WithNees(lambda k, c0: script[k]), _Recording(uv),
-                          Protocol())
+                          FailureProtocol())
     assert "nees" not in rows[1]
 
 
@@ -550,13 +550,13 @@ def test_a_tracker_that_cannot_start_fails_its_init_frame():
 
 def test_a_recording_without_truth_skips_all_after_a_failed_start():
     from vsreplay.replay.api import TrackStep
-    from vsreplay.replay.runner import Protocol, run_tracker
+    from vsreplay.replay.runner import FailureProtocol, run_tracker
 
     uv = _square_truth(T=4)
     start = uv[0] + 0.5
     _Scripted.inits = []
     rows, contours = run_tracker(lambda: _Scripted(lambda k, c0: TrackStep(c0 + 100.0, None)),
-                                 _Recording(uv), Protocol(skip=0, reinit=False),
+                                 _Recording(uv), FailureProtocol(skip=0, reinit=False),
                                  init_contour=start)
     # no truth: no failure check, whatever the contour; the given contour starts it
     assert [r["failure"] for r in rows] == [False] * 4
@@ -565,7 +565,7 @@ def test_a_recording_without_truth_skips_all_after_a_failed_start():
     np.testing.assert_array_equal(contours[3], start + 100.0)
     rows, contours = run_tracker(
         lambda: _Scripted(lambda k, c0: TrackStep(c0, None), init_error=lambda k: True),
-        _Recording(uv), Protocol(skip=0, reinit=False), init_contour=start)
+        _Recording(uv), FailureProtocol(skip=0, reinit=False), init_contour=start)
     assert [r["event"] for r in rows] == ["init", "skip", "skip", "skip"]
     assert rows[0]["failure"] and np.isnan(contours).all()
 
@@ -808,7 +808,7 @@ def test_frame_table_errors_on_visible_samples_only(small_book):
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.api import TrackStep
     from vsreplay.replay.evaluation import frame_table
-    from vsreplay.replay.runner import Protocol, run_tracker
+    from vsreplay.replay.runner import FailureProtocol, run_tracker
 
     ds = open_dataset(small_book)
     uv, flags = ds.contours()
@@ -829,7 +829,7 @@ def test_frame_table_errors_on_visible_samples_only(small_book):
         c = np.array(uv[k]) + np.where(flags[k][:, None] != 0, 1000.0, [3.0, 4.0])
         contours[k] = c
         steps[k] = TrackStep(c, shift @ _G(truth.iloc[k]) @ np.linalg.inv(G0))
-    rows, tracked = run_tracker(lambda: _Replay(steps, 0), masked, Protocol(fail_px=6.0))
+    rows, tracked = run_tracker(lambda: _Replay(steps, 0), masked, FailureProtocol(fail_px=6.0))
     df = frame_table(masked, rows, tracked)
 
     assert df["failure"].tolist() == [False] * T  # hidden samples do not fail a frame
@@ -869,7 +869,7 @@ def test_frame_table_feature_errors_against_the_truth(small_book):
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.api import TrackStep
     from vsreplay.replay.evaluation import frame_table
-    from vsreplay.replay.runner import Protocol, run_tracker
+    from vsreplay.replay.runner import FailureProtocol, run_tracker
 
     ds = open_dataset(small_book)
     cam, truth = ds.camera, ds.truth()
@@ -887,7 +887,7 @@ def test_frame_table_feature_errors_against_the_truth(small_book):
         Rz = Rotation.from_rotvec([0.0, 0.0, phi[k]]).as_matrix()
         G_est = cam.K @ Rz @ np.linalg.inv(cam.K) @ _G(truth.iloc[k])
         steps[k] = TrackStep(c, G_est @ np.linalg.inv(G0) * 3.0)  # any scale
-    rows, tracked = run_tracker(lambda: _Replay(steps, 0), ds, Protocol())
+    rows, tracked = run_tracker(lambda: _Replay(steps, 0), ds, FailureProtocol())
     df = frame_table(ds, rows, tracked)
     assert not df["failure"].any()
 
@@ -922,7 +922,7 @@ def test_frame_table_of_a_failure_a_skip_and_a_re_init(small_book):
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.api import TrackStep
     from vsreplay.replay.evaluation import frame_table
-    from vsreplay.replay.runner import Protocol, run_tracker
+    from vsreplay.replay.runner import FailureProtocol, run_tracker
 
     ds = open_dataset(small_book)
     truth = ds.truth()
@@ -933,7 +933,7 @@ def test_frame_table_of_a_failure_a_skip_and_a_re_init(small_book):
     steps = {1: TrackStep(uv[1] + np.array([25.0, 0.0]), G[1] @ np.linalg.inv(G[0])),
              4: TrackStep(np.array(uv[4]), G[4] @ np.linalg.inv(G[3]))}
     starts = iter([0, 3])
-    rows, tracked = run_tracker(lambda: _Replay(steps, next(starts)), ds, Protocol(skip=1))
+    rows, tracked = run_tracker(lambda: _Replay(steps, next(starts)), ds, FailureProtocol(skip=1))
     df = frame_table(ds, rows, tracked)
     assert df["event"].tolist() == ["init", "track", "skip", "init", "track"]
     assert df["failure"].tolist() == [False, True, False, False, False]
@@ -985,13 +985,13 @@ def test_seed_nees_uses_the_step_covariance(small_book):
 
 def test_contours_are_written_into_the_given_array():
     from vsreplay.replay.api import TrackStep
-    from vsreplay.replay.runner import Protocol, run_tracker
+    from vsreplay.replay.runner import FailureProtocol, run_tracker
 
     uv = _square_truth(T=5)
     out = np.full((5, 8, 2), 7.0)  # stale values: every frame is overwritten, NaN if none
     script = {1: TrackStep(uv[1] + 30.0, None), 4: TrackStep(uv[4] + 1.0, None)}
     rows, contours = run_tracker(lambda: _Scripted(lambda k, c0: script[k]), _Recording(uv),
-                                 Protocol(skip=1), contours_out=out)
+                                 FailureProtocol(skip=1), contours_out=out)
     assert contours is out
     assert [r["event"] for r in rows] == ["init", "track", "skip", "init", "track"]
     np.testing.assert_array_equal(out[[0, 3]], uv[[0, 3]])
@@ -1046,11 +1046,11 @@ def test_run_loop_timings_and_row_types():
             time.sleep(0.02)
             return super().track(image)
 
-    from vsreplay.replay.runner import Protocol, run_tracker
+    from vsreplay.replay.runner import FailureProtocol, run_tracker
 
     H = np.eye(3, dtype=np.int64)
     rows, _ = run_tracker(lambda: Slow(lambda k, c0: TrackStep(uv[k], H)), _Recording(uv),
-                          Protocol())
+                          FailureProtocol())
     # wall time of init and of each step, ms (slept 20 ms; well under a second here)
     assert 20.0 <= rows[0]["init_ms"] < 1000.0
     assert all(20.0 <= r["step_ms"] < 1000.0 for r in rows[1:])
@@ -1064,7 +1064,7 @@ def test_frame_table_with_few_or_no_visible_samples(small_book):
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.api import TrackStep
     from vsreplay.replay.evaluation import frame_table
-    from vsreplay.replay.runner import Protocol, run_tracker
+    from vsreplay.replay.runner import FailureProtocol, run_tracker
 
     ds = open_dataset(small_book)
     uv, _ = ds.contours()
@@ -1080,7 +1080,7 @@ def test_frame_table_with_few_or_no_visible_samples(small_book):
     shift = np.array([3.0, 4.0])
     steps = {k: TrackStep(uv[k] + shift, None) for k in range(1, T)}
     masked = _Masked(ds, flags)
-    rows, tracked = run_tracker(lambda: _Replay(steps, 0), masked, Protocol(reinit=False))
+    rows, tracked = run_tracker(lambda: _Replay(steps, 0), masked, FailureProtocol(reinit=False))
     df = frame_table(masked, rows, tracked)
     assert df["failure"].tolist() == [False, True, False, True, False]
     assert np.isnan(df.iloc[1]["contour_error_px"]) and np.isnan(df.iloc[1]["alignment_error_px"])
@@ -1101,7 +1101,7 @@ def test_frame_table_columns_without_a_tracker_or_a_planar_target(small_book):
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.api import TrackStep
     from vsreplay.replay.evaluation import frame_table
-    from vsreplay.replay.runner import Protocol, run_tracker
+    from vsreplay.replay.runner import FailureProtocol, run_tracker
 
     ds = open_dataset(small_book)
     uv, _ = ds.contours()
@@ -1109,7 +1109,7 @@ def test_frame_table_columns_without_a_tracker_or_a_planar_target(small_book):
     # a tracker that never starts: every frame an init failure or a skip; the error
     # columns are still there, NaN, and so are the occlusion columns (truth without them)
     rows, tracked = run_tracker(lambda: _Scripted(None, init_error=lambda k: True), ds,
-                                Protocol(skip=1))
+                                FailureProtocol(skip=1))
     truth = ds.truth().drop(columns=["occluded_fraction", "inview_fraction"])
     df = frame_table(_Masked(ds, truth=truth), rows, tracked)
     for c in ("contour_error_px", "alignment_error_px", "occluded_fraction",
@@ -1118,14 +1118,14 @@ def test_frame_table_columns_without_a_tracker_or_a_planar_target(small_book):
     # a target that is not planar has no moment or rotation features
     steps = {k: TrackStep(np.array(uv[k]), _G(ds.truth().iloc[k])
                           @ np.linalg.inv(_G(ds.truth().iloc[0]))) for k in range(1, T)}
-    rows, tracked = run_tracker(lambda: _Replay(steps, 0), ds, Protocol())
+    rows, tracked = run_tracker(lambda: _Replay(steps, 0), ds, FailureProtocol())
     df = frame_table(_Masked(ds, planar=False), rows, tracked)
     assert df["scored"].sum() == T - 1
     assert not {"s_x_error", "s_y_error", "s_a_error", "thetau_error_deg"} & set(df.columns)
     # a planar target whose tracked contour has no area: the features cannot be computed
     flat = {k: TrackStep(np.column_stack([uv[k][:, 0], np.full(len(uv[k]), uv[k][0, 1])]),
                          steps[k].homography) for k in range(1, T)}
-    rows, tracked = run_tracker(lambda: _Replay(flat, 0), ds, Protocol(fail_px=1e4))
+    rows, tracked = run_tracker(lambda: _Replay(flat, 0), ds, FailureProtocol(fail_px=1e4))
     df = frame_table(ds, rows, tracked)
     assert df["scored"].sum() == T - 1
     assert df["thetau_error_deg"].dtype == np.float64 and df["thetau_error_deg"].isna().all()
@@ -1137,7 +1137,7 @@ def test_run_json_of_a_scored_dataset(small_book, tmp_path):
 
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.api import TrackStep
-    from vsreplay.replay.runner import Protocol
+    from vsreplay.replay.runner import FailureProtocol
     from vsreplay.replay.scoring import score_dataset
 
     ds = open_dataset(small_book)
@@ -1153,7 +1153,7 @@ def test_run_json_of_a_scored_dataset(small_book, tmp_path):
 
     # (the factory is called at each initialisation; the configuration is the first's)
     run = score_dataset(ds, TrackerEntry("mine", lambda: Tracker(steps, next(starts))),
-                        tmp_path / "run", Protocol(fail_px=8.0, skip=1))
+                        tmp_path / "run", FailureProtocol(fail_px=8.0, skip=1))
     assert run == json.loads((tmp_path / "run" / "run.json").read_text())
     assert run["dataset"] == {
         "path": str(small_book.resolve()), "scenario": ds.manifest["scenario"],

@@ -112,7 +112,7 @@ def test_frame_table_of_a_rotation_symmetric_target():
     whole true curve, hidden parts included (0.75 px by hand, as above); without the
     symmetry, the contour error is to the visible segments only and the alignment error
     sample to sample."""
-    from vsreplay.replay.scoring import frame_table
+    from vsreplay.replay.evaluation import frame_table
 
     rows = [{"frame": 0, "event": "init", "failure": False},
             {"frame": 1, "event": "track", "failure": False},

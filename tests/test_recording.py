@@ -15,7 +15,7 @@ from vsreplay.dataset import open_dataset
 from vsreplay.errors import InputError
 from vsreplay.replay.api import TrackStep
 from vsreplay.replay.registry import TrackerEntry
-from vsreplay.replay.runner import Protocol
+from vsreplay.replay.runner import FailureProtocol
 from vsreplay.replay.scoring import score_dataset
 from vsreplay.reports import recording as R
 from vsreplay.servo import runs
@@ -103,7 +103,7 @@ def replay_run(tmp_path_factory):
         "frames=9", "camera.width=320", "camera.height=240", "camera.fx=300.0",
         "camera.fy=300.0"]))
     score_dataset(ds, TrackerEntry("stepper", _Stepper, config={"offset_px": [1.0, -0.5]}),
-                  root / "run", Protocol(fail_px=10.0, skip=2))
+                  root / "run", FailureProtocol(fail_px=10.0, skip=2))
     out = root / "out" / "run.rrd"
     R.record_replay_run(root / "run", out)
     return ds, root / "run", out

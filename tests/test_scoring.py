@@ -13,7 +13,7 @@ from vsreplay.replay import metrics
 from vsreplay.replay.api import TrackStep
 from vsreplay.replay.evaluation import frame_table, summarize
 from vsreplay.replay.runfolder import read_run
-from vsreplay.replay.runner import Protocol, run_tracker
+from vsreplay.replay.runner import FailureProtocol, run_tracker
 from vsreplay.replay.scoring import score_dataset
 
 
@@ -84,7 +84,7 @@ class _Diverging:
 
 
 def test_diverging_trackers_are_failures_not_crashes(tiny):
-    rows, contours = run_tracker(_Diverging, tiny, Protocol(fail_px=10.0, skip=2))
+    rows, contours = run_tracker(_Diverging, tiny, FailureProtocol(fail_px=10.0, skip=2))
     df = frame_table(tiny, rows, contours)
     assert df["event"].tolist() == ["init", "track", "skip", "skip", "init", "track", "skip",
                                     "skip", "init", "track", "skip", "skip"]
@@ -100,7 +100,7 @@ def test_a_tracker_that_raises_is_a_failure(tiny):
         def track(self, image):
             raise FloatingPointError("diverged")
 
-    rows, _ = run_tracker(Raising, tiny, Protocol(skip=0))
+    rows, _ = run_tracker(Raising, tiny, FailureProtocol(skip=0))
     assert [r["failure"] for r in rows[1:3]] == [True, False]  # frame 2 is an init
     assert rows[1]["error_raised"] == "FloatingPointError: diverged"
 

@@ -127,11 +127,11 @@ def test_a_trax_tracker_is_restarted_after_it_died(small_book, tmp_path, monkeyp
     skip here), which tracks frame 4; both processes are gone at the end."""
     from vsreplay.dataset import open_dataset
     from vsreplay.replay.registry import resolve
-    from vsreplay.replay.runner import Protocol, run_tracker
+    from vsreplay.replay.runner import FailureProtocol, run_tracker
 
     monkeypatch.setenv("HOSTILE_PIDS", str(tmp_path))
     entry = resolve("trax:exits", _trackers_file(tmp_path))
-    rows, _ = run_tracker(entry, open_dataset(small_book), Protocol(skip=0))
+    rows, _ = run_tracker(entry, open_dataset(small_book), FailureProtocol(skip=0))
     assert [r["event"] for r in rows] == ["init", "track", "track", "init", "track"]
     assert [r["failure"] for r in rows] == [False, False, True, False, False]
     assert "exited with status 3" in rows[2]["error_raised"]

@@ -209,7 +209,7 @@ def cmd_export(args):
 
 def _runs_and_sweeps(paths):
     """Sweep folders as they are, and the run folders given or below the other paths."""
-    from vsreplay.replay.scoring import find_runs
+    from vsreplay.replay.runfolder import find_runs
     from vsreplay.sweeps.run import is_sweep
 
     sweeps = [p for p in paths if is_sweep(p)]

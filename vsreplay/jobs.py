@@ -146,7 +146,7 @@ def _plan_scoring(datasets, entries, out_root, external, replace):
     """The ``(dataset, label, entry)`` jobs of :func:`score_datasets`, every destination
     checked (nothing written yet)."""
     from vsreplay.outputs import check_destination
-    from vsreplay.replay.scoring import check_run_destination
+    from vsreplay.replay.runfolder import check_run_destination
 
     labels = run_labels(datasets)
     inputs = [*datasets] + ([external[0]] if external else [])
@@ -169,12 +169,8 @@ def score_datasets(datasets, trackers, out_root, *, external=None, replace=False
     checked before any work, so a refusal leaves everything as it was. Returns
     ``(scorecard, run folders)``; ``note`` gets the notices (compiling)."""
     from vsreplay.dataset import open_dataset, validate_dataset
-    from vsreplay.replay.scoring import (
-        check_scorable,
-        score_dataset,
-        score_external,
-        write_scorecard,
-    )
+    from vsreplay.replay.runfolder import write_scorecard
+    from vsreplay.replay.scoring import check_scorable, score_dataset, score_external
 
     entries = resolve_trackers(trackers, trackers_file, timeout_s)  # bad names fail first
     jobs, inputs = _plan_scoring(datasets, entries, out_root, external, replace)
@@ -209,14 +205,9 @@ def score_image_folder(images, init, trackers, out_root, *, init_kind=None, corn
     row ``(tracker name, lost summary)`` per run."""
     from vsreplay.dataset import ImageFolder
     from vsreplay.outputs import check_destination, single_component
-    from vsreplay.replay.scoring import (
-        check_run_destination,
-        lost_summary,
-        read_init_contour,
-        read_run,
-        score_images,
-        write_scorecard,
-    )
+    from vsreplay.replay.initcontour import read_init_contour
+    from vsreplay.replay.runfolder import check_run_destination, read_run, write_scorecard
+    from vsreplay.replay.scoring import lost_summary, score_images
 
     entries = resolve_trackers(trackers, trackers_file, timeout_s)
     if init is None:

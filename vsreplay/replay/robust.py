@@ -2,7 +2,7 @@
 
 The tracker's matching loop (seed paper II-C) solves, a few times a frame, an
 8-parameter homography from ~128 normal residuals and ~160 point rows. Written with
-NumPy arrays, each solve was ~30 calls of a few microseconds; these kernels do the
+NumPy arrays, each solve was ~30 calls on small arrays; these kernels do the
 arithmetic of one solve in one call (:func:`matching_system`), and the contour's
 normals in another (:func:`curve_normals`).
 """

@@ -18,7 +18,7 @@ import pandas as pd
 
 import vsreplay
 from vsreplay.errors import InputError
-from vsreplay.fileio import folder_document, read_document, read_parquet, sha256_file
+from vsreplay.fileio import folder_kind, read_document, read_parquet, sha256_file
 from vsreplay.outputs import (
     AtomicDir,
     check_destination,
@@ -128,8 +128,7 @@ def _corner_file(folder):
 def is_run_folder(path):
     """Whether ``path`` is a vsreplay run folder (``run.json`` with a metric spec version
     beside ``frames.parquet``)."""
-    doc = folder_document(path, "run.json", "frames.parquet")
-    return doc is not None and "metric_spec_version" in doc
+    return folder_kind(path) == "replay run"
 
 
 def _replaceable_run(replace):

@@ -24,7 +24,7 @@ from vsreplay.replay.truth import RELEASE_EVERY, rotation_symmetric
 
 
 @dataclass(frozen=True)
-class Protocol:
+class FailureProtocol:
     """Failure and re-initialisation rules (px, frames)."""
 
     fail_px: float = 10.0
@@ -65,7 +65,7 @@ def run_tracker(tracker, dataset, protocol=None, progress=None, init_contour=Non
     tracker : TrackerEntry, TrackerSession or callable
         The tracker (see :func:`as_session`); a session is closed at the end.
     dataset : Dataset or ImageFolder
-    protocol : Protocol
+    protocol : FailureProtocol
     progress : callable, optional
         Called with the number of frames done.
     init_contour : ndarray, shape (N, 2), float, px, optional
@@ -86,7 +86,7 @@ def run_tracker(tracker, dataset, protocol=None, progress=None, init_contour=Non
     contours : ndarray, shape (T, N, 2), float64
         The tracked contour per frame (NaN where none).
     """
-    protocol = protocol or Protocol()
+    protocol = protocol or FailureProtocol()
     if init_contour is None:
         uv, flags = dataset.contours()
         T, N = uv.shape[:2]

@@ -14,48 +14,26 @@ from vsreplay.errors import InputError
 from vsreplay.geometry.homography import apply_homography
 from vsreplay.replay import metrics, registry
 from vsreplay.replay.evaluation import _col, frame_table
-from vsreplay.replay.initcontour import read_init_contour
 from vsreplay.replay.runfolder import (
-    check_run_destination,
     dataset_part,
-    find_runs,
     finish_run,
     image_folder_part,
-    is_run_folder,
     no_truth_protocol_part,
     protocol_part,
-    read_run,
     run_document,
     run_folder,
     tracker_document,
     write_run,
-    write_scorecard,
 )
-from vsreplay.replay.runner import Protocol, run_tracker
+from vsreplay.replay.runner import FailureProtocol, run_tracker
 
-#: The entry points (check_scorable, kernels_cached, lost_summary, score_*), and names at home
-#: in the sibling modules that stay importable from here (vsreplay/cli.py, vsreplay/reports,
-#: vsreplay/servo and tests/test_mutants_metrics.py import them from this module).
-__all__ = [
-    "check_run_destination",
-    "check_scorable",
-    "find_runs",
-    "frame_table",
-    "is_run_folder",
-    "kernels_cached",
-    "lost_summary",
-    "read_init_contour",
-    "read_run",
-    "score_dataset",
-    "score_external",
-    "score_images",
-    "write_scorecard",
-]
+__all__ = ["check_scorable", "kernels_cached", "lost_summary", "score_dataset", "score_external",
+           "score_images"]
 
 
 def kernels_cached():
     """Whether numba's cache holds the seed tracker's compiled kernels (the first run
-    compiles them: about 10 s)."""
+    compiles them)."""
     cache = Path(__file__).parent / "__pycache__"
     return all(any(cache.glob(f"{m}.*.nbi")) for m in ("edges", "kalman", "robust"))
 
@@ -83,7 +61,7 @@ def score_dataset(ds, tracker, out_dir, protocol=None, progress=None, *, replace
     dict
         The content of ``run.json``.
     """
-    protocol = protocol or Protocol()
+    protocol = protocol or FailureProtocol()
     entry = _entry(tracker, trackers_file)
     session = entry.session(ds.fps, ds.camera)
     with run_folder(Path(out_dir), replace, [ds.path, *inputs]) as out:
@@ -117,7 +95,7 @@ def score_images(folder, init_contour, tracker, out_dir, fps=25.0, *, replace=Fa
     run.json."""
     entry = _entry(tracker, trackers_file)
     session = entry.session(fps, None)
-    rows, contours = run_tracker(session, folder, Protocol(skip=0, reinit=False),
+    rows, contours = run_tracker(session, folder, FailureProtocol(skip=0, reinit=False),
                                  init_contour=np.asarray(init_contour, dtype=np.float64))
     corners0 = folder.corners[0] if folder.corners is not None else None
     out = []
@@ -163,5 +141,5 @@ def score_external(ds, results_path, name, out_dir, *, replace=False, fmt="auto"
     from vsreplay.replay.external import results_entry
 
     entry = results_entry(results_path, ds, name, fmt)  # bad files fail here
-    return score_dataset(ds, entry, out_dir, Protocol(skip=0, reinit=False),
+    return score_dataset(ds, entry, out_dir, FailureProtocol(skip=0, reinit=False),
                          replace=replace, inputs=[results_path])

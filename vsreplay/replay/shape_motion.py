@@ -46,8 +46,8 @@ class _ImageMotion:
         x1, y1 = np.clip(np.ceil(contour.max(axis=0)).astype(int) + 1, 1, [w, h])
         if x1 - x0 < 16 or y1 - y0 < 16:
             return
-        # corners of the target's bounding box only: the corner response of the whole
-        # image costs 3-4 ms at 640x480
+        # corners of the target's bounding box only: the corner response costs in
+        # proportion to the area it is computed on
         g8 = self._g8[y0:y1, x0:x1]
         mask = np.zeros(g8.shape, np.uint8)
         cv2.fillPoly(mask, [np.round(contour - [x0, y0]).astype(np.int32)], 255)
@@ -94,7 +94,7 @@ class _ImageMotion:
 
         The flow starts from where the predicted shape vector puts each point and runs on
         the part of the images around the points only: the image pyramids LK builds cost
-        in proportion to their area (0.7 ms for 640x480, most of the whole flow)."""
+        in proportion to their area (on a whole frame, most of the flow's time)."""
         c = self.cfg
         if len(self.pt_cur) < 8:
             return False

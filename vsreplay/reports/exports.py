@@ -264,7 +264,7 @@ EXPORTS = {"replay": (".rrd",), "servo": (".rrd", ".tum"), "dataset": (".tum",)}
 
 def _kind_of(path):
     from vsreplay.dataset import is_dataset
-    from vsreplay.replay.scoring import is_run_folder
+    from vsreplay.replay.runfolder import is_run_folder
     from vsreplay.servo.runs import is_servo_run
 
     return ("replay" if is_run_folder(path) else "servo" if is_servo_run(path)
@@ -336,7 +336,7 @@ def _validate_input(kind, path):
     if kind == "dataset":
         validate_dataset(open_dataset(path))
     elif kind == "replay":
-        from vsreplay.replay.scoring import read_run
+        from vsreplay.replay.runfolder import read_run
         from vsreplay.reports.recording import run_dataset
 
         run, _ = read_run(path)

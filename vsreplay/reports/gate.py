@@ -45,7 +45,7 @@ import numpy as np
 from vsreplay.errors import InputError
 from vsreplay.fileio import read_document
 from vsreplay.replay import metrics
-from vsreplay.replay.scoring import read_run as _read_tracking_run
+from vsreplay.replay.runfolder import read_run as _read_tracking_run
 from vsreplay.servo import metrics as servo_metrics
 from vsreplay.servo.runs import is_servo_run, read_servo_run
 

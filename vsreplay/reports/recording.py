@@ -78,7 +78,7 @@ from vsreplay.dataset.reader import open_dataset, release_pages
 from vsreplay.errors import DatasetError, InputError, VsreplayError
 from vsreplay.fileio import sha256_file
 from vsreplay.outputs import DestinationLock, atomic_file, check_destination
-from vsreplay.replay.scoring import read_run
+from vsreplay.replay.runfolder import read_run
 from vsreplay.servo import spec as servo_spec
 from vsreplay.servo.runs import read_servo_run
 from vsreplay.servo.scene import scene_from_spec

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from vsreplay.errors import InputError
-from vsreplay.replay.scoring import read_run
+from vsreplay.replay.runfolder import read_run
 from vsreplay.reports.figures import tracker_colors
 
 

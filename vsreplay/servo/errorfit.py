@@ -157,7 +157,7 @@ def fit_from_errors(true_contours, errors, lost, init=None, *, basis="projective
 
 
 def _read_run_folder(run_dir):
-    from vsreplay.replay.scoring import is_run_folder, read_run
+    from vsreplay.replay.runfolder import is_run_folder, read_run
 
     if not is_run_folder(run_dir):
         raise InputError(f"{run_dir}: not a vsreplay replay run folder (run.json with a "

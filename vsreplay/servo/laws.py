@@ -477,8 +477,8 @@ def _least_squares(L, e):
     is finite.
 
     A matrix of 6 or more rows that a column-pivoted QR proves of full rank
-    (:data:`_FULL_RANK_RATIO`) is solved by that QR (the unique solution, a few
-    microseconds cheaper); any other by gelsd (``np.linalg.lstsq``).
+    (:data:`_FULL_RANK_RATIO`) is solved by that QR (the unique solution, cheaper than
+    an SVD); any other by gelsd (``np.linalg.lstsq``).
 
     Parameters
     ----------

@@ -218,7 +218,7 @@ def _score(job, dataset, tracker, root):
     from vsreplay.dataset import open_dataset
     from vsreplay.outputs import record_digest
     from vsreplay.replay.runfolder import read_run
-    from vsreplay.replay.runner import Protocol
+    from vsreplay.replay.runner import FailureProtocol
     from vsreplay.replay.scoring import score_dataset
 
     key = job["score_keys"][tracker]
@@ -230,7 +230,7 @@ def _score(job, dataset, tracker, root):
         return read_run(path)[0], "reused", 0.0, ""
     t0 = time.perf_counter()
     run = score_dataset(open_dataset(dataset), tracker_entry(job, tracker), path,
-                        protocol=Protocol(fail_px=job["fail_px"]), replace=path.exists())
+                        protocol=FailureProtocol(fail_px=job["fail_px"]), replace=path.exists())
     record_digest(path, inputs)
     return run, status, time.perf_counter() - t0, reason
 
