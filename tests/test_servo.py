@@ -235,3 +235,36 @@ def test_adaptive_gain_by_hand():
     h = 1e-7  # the slope at 0 is -λ'(0)
     assert (cfg.gain_at(h) - cfg.gain_at(0.0)) / h == pytest.approx(-30.0, rel=1e-5)
     assert twin.ServoConfig(gain=0.7).gain_at(123.0) == 0.7
+
+
+def _retreat(deg, dt, steps):
+    """The twin's IBVS on the square from the desired view rolled by ``deg`` about the
+    optical axis: ``(stop reason, the largest depth of the target over its desired depth)``."""
+    z_star = CDMO[2, 3]
+    start = se3.pose_from_thetau([0.0, 0.0, z_star], [0.0, 0.0, np.deg2rad(deg)])
+    cfg = twin.ServoConfig(gain=1.0, interaction="current", dt_s=dt, tolerance=1e-6,
+                           converge_steps=1, max_steps=steps, stop_out_of_view=False)
+    r = twin.run_servo(visp_scene(), laws.get_law("ibvs"), twin.TruthSource(visp_scene()),
+                       cfg, se3.invert(start))
+    depth = np.array([se3.invert(M)[2, 3] for M in r.cam2world])
+    return r.stop_reason, depth.max() / z_star
+
+
+@pytest.mark.parametrize("deg", [30, 60, 90, 120, 150])
+def test_ibvs_on_a_pure_roll_retreats_by_one_over_the_half_angles_cosine(deg):
+    # In continuous time IBVS moves each point on the straight line to its goal, so half-way
+    # the square's image has shrunk by cos(θ/2) and the camera has backed off to
+    # Z*/cos(θ/2) (Chaumette 1998, the conundrum). The twin's step is first order in dt:
+    # two step sizes, extrapolated to dt -> 0 (Richardson), give the continuous peak.
+    (r1, coarse), (r2, fine) = (_retreat(deg, dt, int(15 / dt)) for dt in (0.01, 0.002))
+    assert r1 == r2 == "converged"
+    limit = (5 * fine - coarse) / 4
+    assert limit == pytest.approx(1 / np.cos(np.deg2rad(deg) / 2), abs=1e-3)
+    assert abs(fine - limit) > abs(limit - 1 / np.cos(np.deg2rad(deg) / 2))  # dt matters
+
+
+def test_ibvs_on_a_half_turn_roll_does_not_converge():
+    # at 180 deg every point's straight line passes through the principal point: the camera
+    # backs off without bound and L loses its rank
+    reason, peak = _retreat(180, 0.01, 1500)
+    assert reason == "degenerate" and peak > 100
