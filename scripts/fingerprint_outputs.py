@@ -26,7 +26,7 @@ import pandas as pd
 #: JSON keys and Parquet columns that hold a timing, a date or a path (not behaviour).
 VOLATILE = re.compile(r"(_ms$|_ms_|^time|_time|wall|date|created|^path$|_path$|"
                       r"^dataset_dir$|^run_dir$|^host|^machine|seconds|_s_per_|_per_s$|"
-                      r"digest|sha256)")
+                      r"digest|sha256|^t_(?!s$)|^fps$|realtime)")  # t_STAGE: a stage's ms
 
 
 def _strip(value):
@@ -93,8 +93,10 @@ def main(argv=None):
     p.add_argument("out", type=Path)
     p.add_argument("--frames", type=int, default=12)
     p.add_argument("--steps", type=int, default=25)
+    p.add_argument("--hash-only", action="store_true", help="fingerprint OUT as it is")
     args = p.parse_args(argv)
-    generate_all(args.out, args.frames, args.steps)
+    if not args.hash_only:
+        generate_all(args.out, args.frames, args.steps)
     lines = []
     for path in sorted(p for p in args.out.rglob("*") if p.is_file()):
         if path.name == "fingerprint.txt":
