@@ -31,6 +31,11 @@ def _cpu_model():
     return platform.processor() or "unknown"
 
 
+#: The 1-minute load when the benchmark started (this module is imported at its start),
+#: not when its tables are written.
+START_LOAD_1MIN = os.getloadavg()[0]
+
+
 def machine():
     """The run's provenance: commit (and whether the tree had changes), UTC date, cores
     usable, CPU model, 1-minute load at the start, Python."""
@@ -40,7 +45,7 @@ def machine():
             "date_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M"),
             "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
             else os.cpu_count(),
-            "cpu": _cpu_model(), "load_1min": round(os.getloadavg()[0], 2),
+            "cpu": _cpu_model(), "load_1min": round(START_LOAD_1MIN, 2),
             "python": platform.python_version()}
 
 
