@@ -4,13 +4,13 @@ tracker, the process's peak RSS (a command, not a test).
 Writes two RGB frames of 4096 x 4096 (the limit, vsreplay.limits.READ_MAX_PIXELS: a
 textured square moving 10 px) into a temporary image folder, runs ``vsreplay score --images``
 once per tracker as a new process and reads its peak resident memory from the kernel
-(``wait4``). Writes docs/benchmarks/read-limit.md and read-limit.json.
+(``wait4`` in a small launcher, so that the benchmark's own memory is not counted).
+Writes docs/benchmarks/read-limit.md and read-limit.json.
 
 Usage: .venv/bin/python bench/bench_read_limit.py [--trackers seed ecc klt orb sift]
 """
 
 import argparse
-import os
 import subprocess
 import sys
 import tempfile
@@ -36,16 +36,30 @@ def frames(folder, side):
     (folder / "init.txt").write_text(f"{a} {a}\n{b} {a}\n{b} {b}\n{a} {b}\n")
 
 
+# A child forked from this process would inherit its memory high-water mark (Linux folds
+# the old mm's peak into ru_maxrss at exec; this process holds the frames it wrote), so
+# the CLI is forked from a small launcher that reports its child's own peak (kB).
+LAUNCHER = """
+import os, sys
+pid = os.fork()
+if pid == 0:
+    os.execv(sys.argv[1], sys.argv[1:])
+_, status, usage = os.wait4(pid, 0)
+print(usage.ru_maxrss)
+sys.exit(os.waitstatus_to_exitcode(status))
+"""
+
+
 def peak(tracker, folder):
     """``(exit status, seconds, peak RSS MB)`` of scoring ``folder`` with ``tracker``."""
     t0 = time.monotonic()
-    proc = subprocess.Popen([sys.executable, "-m", "vsreplay.cli", "score", "--images",
-                             str(folder), "--init", str(folder / "init.txt"), "--tracker",
-                             tracker, "--out", str(folder.parent / "runs" / tracker)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    return proc.returncode, time.monotonic() - t0, usage.ru_maxrss / 1024
+    proc = subprocess.run([sys.executable, "-c", LAUNCHER, sys.executable, "-m",
+                           "vsreplay.cli", "score", "--images", str(folder), "--init",
+                           str(folder / "init.txt"), "--tracker", tracker, "--out",
+                           str(folder.parent / "runs" / tracker)],
+                          capture_output=True, text=True)
+    kb = int(proc.stdout.split()[-1])  # the launcher's line comes last
+    return proc.returncode, time.monotonic() - t0, kb / 1024
 
 
 def main():
