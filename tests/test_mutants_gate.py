@@ -34,6 +34,10 @@ def test_summary_value_and_unit():
         None, "count", "missing from the run's summary")
     assert G._summary_value(run, RUN, "no_such_metric") == (
         None, "", "missing from the run's summary")
+    # a metric the gate does not know, without a unit of its own: no unit at all
+    own = {"summary": {"my_metric": {"value": 2.0}, "my_other": {"value": 1, "unit": None}}}
+    assert G._summary_value(own, RUN, "my_metric") == (2.0, "", None)
+    assert G._summary_value(own, RUN, "my_other") == (1.0, "", None)
 
 
 @pytest.mark.parametrize(("summary", "message"), [
@@ -349,3 +353,68 @@ def test_sweep_not_worse_bound_uses_the_sweeps_seed(monkeypatch):
         method="BCa", alternative="less", rng=np.random.default_rng(SEED))
     assert c.value == pytest.approx(ref.confidence_interval.high, abs=1e-9)
     assert c.passed == (c.value <= 1.0)
+
+
+def test_sweep_not_worse_bound_is_the_one_of_the_sweeps_seed(monkeypatch):
+    """Twelve unequal paired differences (the bootstrap distribution of their mean is
+    fine enough for the bound to depend on the resamples drawn): the gate's bound is
+    scipy's one-sided BCa bound with the sweep statistics' seed (SEED) to 1e-12 px, the
+    same on a second call, and another seed (stats.DEFAULT_SEED) moves it by > 1e-6 px."""
+    import scipy.stats
+
+    from vsreplay.sweeps import stats
+    from vsreplay.sweeps.summary import SEED
+
+    rng = np.random.default_rng(5)
+    ecc = rng.uniform(1.0, 3.0, 12)  # px
+    seed = ecc + rng.normal(0.3, 0.4, 12)
+    res = pd.DataFrame([{"sequence": f"s{k:02d}", "tracker": t, "contour_error_mean_px": v,
+                         "precision_at_2px": 0.5}
+                        for k in range(12) for t, v in (("ecc", ecc[k]), ("seed", seed[k]))])
+    _sweep(monkeypatch, STATS, res)
+    config = _config({"not_worse": [
+        {"a": "seed", "b": "ecc", "metric": "contour_error_mean_px", "margin": 1.0}]})
+    (c,) = G.run_gate("/sweeps/occ", config).checks
+    (again,) = G.run_gate("/sweeps/occ", config).checks
+
+    def bound(s):
+        return scipy.stats.bootstrap(
+            (seed, ecc), lambda x, y, axis=-1: np.mean(x - y, axis=axis),
+            n_resamples=stats.DEFAULT_RESAMPLES, vectorized=True, paired=True, method="BCa",
+            alternative="less", rng=np.random.default_rng(s)).confidence_interval.high
+
+    assert c.value == pytest.approx(bound(SEED), abs=1e-12)  # px
+    assert again.value == c.value
+    assert abs(bound(stats.DEFAULT_SEED) - bound(SEED)) > 1e-6
+    assert c.passed == (c.value <= 1.0)
+
+
+def test_a_baseline_scored_on_another_dataset_is_refused(tmp_path):
+    """Same tracker and scenario but another manifest sha256: an error naming both
+    folders and the hashes' first 12 digits, unless --any-baseline; a run without a
+    manifest hash (an older run) on either side is compared."""
+    import json
+
+    def with_manifest(path, sha):
+        run = json.loads((path / "run.json").read_text())
+        run["dataset"]["manifest_sha256"] = sha
+        (path / "run.json").write_text(json.dumps(run))
+        return path
+
+    a, b = "0123456789abcdef" * 4, "fedcba9876543210" * 4
+    run = with_manifest(_run(tmp_path / "run", fps=30.0), b)
+    base = with_manifest(_run(tmp_path / "base", fps=25.0), a)
+    config = G.parse_gate_config({"metrics": {"fps": {"min_relative": 1.0}}})
+    message = (f"--baseline {base}: scored on another dataset than the run {run} (of the "
+               f"same scenario, but its manifest's sha256 0123456789ab... is not "
+               f"fedcba987654...: another seed, size or generation); give a baseline scored "
+               f"on the same dataset, or --any-baseline to compare anyway")
+    with pytest.raises(InputError, match="^" + re.escape(message) + "$"):
+        G.run_gate(run, config, base)
+    (c,) = G.run_gate(run, config, base, any_baseline=True).checks
+    assert (c.threshold, c.passed) == (25.0, True)  # frames/s
+    for run_sha, base_sha in ((None, a), (b, None), (None, None), (a, a)):
+        with_manifest(run, run_sha)
+        with_manifest(base, base_sha)
+        (c,) = G.run_gate(run, config, base).checks
+        assert (c.threshold, c.passed) == (25.0, True)

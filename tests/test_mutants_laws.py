@@ -42,7 +42,8 @@ def test_mean_interaction_is_vispss_mean_screw_by_screw():
     half a unit in the 8th significant digit, plus 1e-10 m/s (rad/s) for the two
     programs' arithmetic (SVD pseudo-inverse and closed-form exponential map in ViSP, a
     pivoted QR and expm here: they differ by 5e-11 at most over the 150 steps). A
-    mean without its halving doubles the effective gain and misses by 1e-1."""
+    mean without its halving, ``L + L*``, halves every screw (the effective gain): its
+    first v_x is 0.0945 m/s, ViSP's 0.189 m/s."""
     ref = np.loadtxt(DATA / "visp_ibvs_4pts_mean.txt", comments="#")
     assert ref.shape == (150, 8) and np.array_equal(ref[:, 0], np.arange(150))
     scene = ServoScene("square", CAM, None, SQUARE, None, se3.invert(CDMO))
@@ -164,7 +165,7 @@ def test_moments_law_plane_from_the_homography_alone():
     s = law.features(only_G, ctx)
     np.testing.assert_allclose(law.interaction(only_G, s, ctx), law.interaction(meas, s, ctx),
                                rtol=0, atol=1e-8)
-    with pytest.raises(laws._Unavailable):
+    with pytest.raises(laws.Unavailable):
         laws._plane(replace(meas, obj2cam=None, G=None), ctx)
 
 
@@ -215,7 +216,7 @@ def test_pose_fp_law_of_an_off_centre_model():
     np.testing.assert_allclose(law.features(meas, ctx), np.concatenate([p, tu]), rtol=0,
                                atol=1e-12)
     _assert_fd(scene, law, ctx, se3.invert(OBJ2CUR))
-    with pytest.raises(laws._Unavailable):
+    with pytest.raises(laws.Unavailable):
         law.interaction(replace(meas, obj2cam=None), None, ctx)
 
 
@@ -341,3 +342,160 @@ def test_check_fits_names_what_the_target_lacks():
             "law 'nope': no such law; known: 2half-d, disparity, hybrid, ibvs, moments, "
             "pbvs, pbvs-cto, points-depth, points3d, pose-fp")):
         laws.get_law("nope")
+
+
+# --------------------------------------------------------------------------- the registry
+
+
+def test_feature_names_per_point_numbered_else_e0_e1():
+    """``names_for(k)``: a per-point law's names numbered per point when ``k`` is a
+    multiple of them, a law's own names when there are exactly ``k``, else ``e0 ... ``
+    (the names of LAW_INFO, by hand)."""
+    ibvs, depth, pbvs = (laws.get_law(n) for n in ("ibvs", "points-depth", "pbvs"))
+    assert ibvs.names_for(4) == ["x1", "y1", "x2", "y2"]
+    assert ibvs.names_for(2) == ["x1", "y1"]
+    assert ibvs.names_for(5) == ["e0", "e1", "e2", "e3", "e4"]  # not a multiple of 2
+    assert ibvs.names_for(0) == []
+    assert depth.names_for(6) == ["uZ1", "vZ1", "Z1", "uZ2", "vZ2", "Z2"]
+    assert pbvs.names_for(6) == ["c*t_c x", "c*t_c y", "c*t_c z", "θu_x", "θu_y", "θu_z"]
+    # not per point: twice its 6 names is not numbered, and 3 of them are not its names
+    assert pbvs.names_for(12) == [f"e{i}" for i in range(12)]
+    assert pbvs.names_for(3) == ["e0", "e1", "e2"]
+    assert replace(ibvs, feature_names=()).names_for(2) == ["e0", "e1"]
+    assert replace(pbvs, feature_names=()).names_for(2) == ["e0", "e1"]
+
+
+def test_register_refuses_a_name_twice(monkeypatch):
+    ibvs = laws.get_law("ibvs")
+    with pytest.raises(ValueError, match=r"^law 'ibvs' registered twice$"):
+        laws.register(ibvs)
+    assert laws.LAWS["ibvs"] is ibvs
+    monkeypatch.delitem(laws.LAWS, "ibvs")  # put back after the test
+    assert laws.register(ibvs) is ibvs
+    assert laws.LAWS["ibvs"] is ibvs
+
+
+def test_law_takes_needs_description_and_names_from_the_catalogue(monkeypatch):
+    """``_law``: needs, description, reference and feature names are LAW_INFO's, the
+    numerics and units the arguments given (each checked by identity or value)."""
+    from vsreplay.servo.catalogue import LAW_INFO
+
+    def features(meas, ctx):
+        return None
+
+    def interaction(meas, s, ctx):
+        return None
+
+    def prepare(ctx):
+        return {}
+
+    def error(s, s_star):
+        return s - s_star
+
+    monkeypatch.delitem(laws.LAWS, "moments")
+    law = laws._law("moments", features=features, interaction=interaction,
+                    default_interaction="mean", units="m, rad", prepare=prepare, error=error)
+    assert laws.LAWS["moments"] is law
+    assert law.name == "moments"
+    assert (law.needs, law.description, law.reference, law.feature_names,
+            law.per_point) == LAW_INFO["moments"]
+    assert law.features is features and law.interaction is interaction
+    assert law.prepare is prepare and law.error is error
+    assert (law.default_interaction, law.units) == ("mean", "m, rad")
+    monkeypatch.delitem(laws.LAWS, "ibvs")
+    law = laws._law("ibvs", features=features, interaction=interaction,
+                    default_interaction="desired", units="1")
+    assert (law.needs, law.description, law.reference, law.feature_names,
+            law.per_point) == LAW_INFO["ibvs"]
+    assert law.prepare is None and law.error is None and law.per_point
+
+
+def test_pose_law_glue_by_hand_and_finite_differences():
+    """``_pose_law`` (what pbvs and pbvs-cto are made of): its features are those of the
+    current and the desired pose, ``c*t_c`` and θu of ``c*R_c`` by hand (scipy), its
+    matrix against finite differences of them; no pose: no features, no matrix."""
+    from vsreplay.features.pose import pbvs_camera_features, pbvs_camera_interaction_matrix
+
+    scene, law, ctx, meas = _points("pbvs")
+    f, li = laws._pose_law(pbvs_camera_features, pbvs_camera_interaction_matrix)
+    c2d = OBJ2DES @ se3.invert(OBJ2CUR)  # the current camera in the desired one
+    expected = np.concatenate([c2d[:3, 3], Rotation.from_matrix(c2d[:3, :3]).as_rotvec()])
+    np.testing.assert_allclose(f(meas, ctx), expected, rtol=0, atol=1e-12)  # m, rad
+    glued = replace(law, features=f, interaction=li)
+    _assert_fd(scene, glued, ctx, se3.invert(OBJ2CUR))
+    assert f(replace(meas, obj2cam=None), ctx) is None
+    with pytest.raises(laws.Unavailable, match=r"^no pose estimate$"):
+        li(replace(meas, obj2cam=None), None, ctx)
+
+
+def test_unavailable_says_what_is_missing():
+    """The reason of each :class:`laws.Unavailable` (a step the twin counts as "lost")."""
+    _, law, ctx, meas = _points("ibvs")
+    with pytest.raises(laws.Unavailable, match=r"^no depth estimate of the points$"):
+        law.interaction(replace(meas, points_cam=None), law.features(meas, ctx), ctx)
+    _, law, ctx, meas = _points("pose-fp")
+    with pytest.raises(laws.Unavailable, match=r"^no pose estimate$"):
+        law.interaction(replace(meas, obj2cam=None), None, ctx)
+    _, law, ctx, meas = _planar("moments")
+    with pytest.raises(laws.Unavailable, match=r"^no plane estimate$"):
+        laws._plane(replace(meas, obj2cam=None, G=None), ctx)
+
+
+# a desired view 81° off the target's normal (θu (1.2866, -0.5767, 0) rad) and a current
+# one 21° from it, the outline in both images: the homography's other physical
+# decomposition has its plane normal nearer the default hint (0, 0, 1) but puts the
+# outline's second vertex behind the desired camera; only the visibility constraint of
+# every outline vertex rejects it (without it, or with every other vertex only, θu would
+# be (0.130, -0.165, 1.160) rad)
+STEEP_DES = se3.pose_from_thetau([-0.0172, -0.0169, 0.5168], [1.2866, -0.5767, 0.0])
+STEEP_CUR = se3.pose_from_thetau([-0.0215, -0.0653, 0.5391], [1.566, -0.3145, -0.0427])
+
+
+def test_homography_laws_keep_the_decomposition_with_the_target_in_front():
+    """θu of the hybrid and 2½-D laws against scipy's of ``c*R_c``, the 2½-D reference
+    point's (x, y, log Z/Z*) against the pose by hand, and the moments law's plane from
+    the homography against the pose's (1e-9 rad, 1e-9, 1e-9 1/m)."""
+    scene = ServoScene("pentagon", CAM, None, None, PENTAGON, se3.invert(STEEP_DES))
+    desired = measure.truth(scene, scene.desired_cam2world)
+    meas = measure.truth(scene, se3.invert(STEEP_CUR))
+    c2d = STEEP_DES @ se3.invert(STEEP_CUR)
+    tu = Rotation.from_matrix(c2d[:3, :3]).as_rotvec()
+    g = PENTAGON.mean(axis=0)  # the 2½-D reference point: the outline's centroid
+    p, p_star = STEEP_CUR[:3, :3] @ g + STEEP_CUR[:3, 3], STEEP_DES[:3, :3] @ g + STEEP_DES[:3, 3]
+    only_G = replace(meas, obj2cam=None)
+    for name in ("hybrid", "2half-d", "moments"):
+        law = laws.get_law(name)
+        ctx = laws.Context(scene, desired, law.prepare(laws.Context(scene, desired)))
+        s = law.features(meas, ctx)
+        if name != "moments":
+            np.testing.assert_allclose(s[3:], tu, rtol=0, atol=1e-9)  # rad
+        if name == "2half-d":
+            np.testing.assert_allclose(s[:3], [p[0] / p[2], p[1] / p[2],
+                                               np.log(p[2] / p_star[2])], rtol=0, atol=1e-9)
+        if name == "moments":
+            n = STEEP_CUR[:3, 2]  # the plane's normal in the current camera
+            np.testing.assert_allclose(laws._plane(only_G, ctx), n / (n @ STEEP_CUR[:3, 3]),
+                                       rtol=0, atol=1e-9)  # 1/m
+
+
+def test_the_visibility_test_takes_every_third_sample_of_48():
+    """The outline given to the visibility test is every ``len // 16``-th sample: of the
+    same pentagon sampled 48 times, its second vertex at sample 3, samples 0, 3, 6, ...;
+    every second sample (0, 2, 4, ...) would miss the one vertex the other decomposition
+    puts behind the desired camera, and take it. θu of the hybrid law against scipy's of
+    ``c*R_c`` (1e-9 rad)."""
+    def resampled(poly, counts):  # each side k cut into counts[k] equal steps
+        return np.array([poly[k] + (poly[(k + 1) % len(poly)] - poly[k]) * i / n
+                         for k, n in enumerate(counts) for i in range(n)])
+
+    outline = resampled(PENTAGON, (3, 5, 13, 13, 14))
+    assert len(outline) == 48 and np.array_equal(outline[3], PENTAGON[1])
+    scene = ServoScene("pentagon", CAM, None, None, outline, se3.invert(STEEP_DES))
+    desired = measure.truth(scene, scene.desired_cam2world)
+    law = laws.get_law("hybrid")
+    ctx = laws.Context(scene, desired, law.prepare(laws.Context(scene, desired)))
+    np.testing.assert_array_equal(ctx.constants["reference_points_px"], desired.contour_px[::3])
+    s = law.features(measure.truth(scene, se3.invert(STEEP_CUR)), ctx)
+    c2d = STEEP_DES @ se3.invert(STEEP_CUR)
+    np.testing.assert_allclose(s[3:], Rotation.from_matrix(c2d[:3, :3]).as_rotvec(), rtol=0,
+                               atol=1e-9)  # rad
