@@ -192,8 +192,13 @@ FOLDER_KINDS = {
 def folder_kind(path):
     """Which kind of vsreplay folder ``path`` is (a key of :data:`FOLDER_KINDS`), or None
     (not a real folder, not one of them, or not finished: its document is written last)."""
+    docs = {}  # each document read once (a replay and a servo run share run.json)
     for kind, (name, beside, key, value) in FOLDER_KINDS.items():
-        doc = folder_document(path, name, beside)
+        if not (Path(path) / beside).is_file():
+            continue
+        if name not in docs:
+            docs[name] = folder_document(path, name, beside)
+        doc = docs[name]
         if isinstance(doc, dict) and key in doc and (value is None or doc[key] == value):
             return kind
     return None

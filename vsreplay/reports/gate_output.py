@@ -5,10 +5,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from vsreplay.outputs import write_file_atomic
-
-
-def _num(x):
-    return "None" if x is None else f"{x:.6g}"
+from vsreplay.reports.gate import _num
 
 
 def format_text(result):
