@@ -69,3 +69,39 @@ def test_look_at_points_the_optical_axis():
     assert np.linalg.det(T[:3, :3]) == pytest.approx(1.0)
     # without roll, the camera's y leans to the world's +y
     assert se3.look_at([0, 0, -1], [0, 0, 0])[1, 1] == pytest.approx(1.0)
+
+
+def _allclose_check(T):
+    """The pose check as it was written with NumPy (the compiled one's reference)."""
+    if not np.all(np.isfinite(T)):
+        return 1
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+        return 2
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        return 3
+    return 0
+
+
+def test_the_compiled_pose_check_agrees_with_numpys_allclose_near_its_thresholds():
+    from vsreplay.geometry._check import _rigid_problem
+
+    rng = np.random.default_rng(8)
+    verdicts = []
+    for _ in range(3000):
+        T = se3.pose_from_thetau(rng.normal(size=3), rng.normal(size=3))
+        which = rng.integers(0, 5)
+        scale = 10.0 ** rng.uniform(-7.5, -4.5)    # around the 1e-6 and 1e-5 tolerances
+        if which == 0:
+            T[:3, :3] += scale * rng.normal(size=(3, 3))
+        elif which == 1:
+            T[3, rng.integers(0, 4)] += 10.0 ** rng.uniform(-10, -8) * rng.choice([-1, 1])
+        elif which == 2:
+            T[:3, :3] = T[:3, :3] @ np.diag([1.0, 1.0, -1.0])    # a reflection
+        elif which == 3:
+            T[rng.integers(0, 4), rng.integers(0, 4)] = rng.choice([np.nan, np.inf])
+        verdicts.append((_rigid_problem(T), _allclose_check(T)))
+    got, want = np.array(verdicts).T
+    np.testing.assert_array_equal(got, want)
+    assert set(want) == {0, 1, 2, 3}            # every verdict occurs
+    assert np.sum(want == 0) > 300 and np.sum(want == 3) > 300

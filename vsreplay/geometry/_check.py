@@ -1,5 +1,6 @@
 """Boundary checks for array arguments (shape and finiteness), in one place."""
 
+import numba
 import numpy as np
 
 
@@ -32,19 +33,46 @@ def matrix(array, shape, name):
     return a
 
 
+@numba.njit(cache=True)
+def _rigid_problem(T):
+    """0 when ``T`` (4, 4) is a finite rigid transform, else what is wrong: 1 a non-finite
+    entry, 2 the last row, 3 the rotation block (``np.allclose``'s tolerances: the last
+    row to 1e-9 + 1e-5 |target|, ``R^T R`` to the identity to 1e-6 + 1e-5 |target|, and a
+    determinant >= 0)."""
+    for i in range(4):
+        for j in range(4):
+            if not np.isfinite(T[i, j]):
+                return 1
+    for j in range(4):
+        target = 1.0 if j == 3 else 0.0
+        if abs(T[3, j] - target) > 1e-9 + 1e-5 * target:
+            return 2
+    for i in range(3):
+        for j in range(3):
+            s = T[0, i] * T[0, j] + T[1, i] * T[1, j] + T[2, i] * T[2, j]
+            target = 1.0 if i == j else 0.0
+            if abs(s - target) > 1e-6 + 1e-5 * target:
+                return 3
+    det = (T[0, 0] * (T[1, 1] * T[2, 2] - T[1, 2] * T[2, 1])
+           - T[0, 1] * (T[1, 0] * T[2, 2] - T[1, 2] * T[2, 0])
+           + T[0, 2] * (T[1, 0] * T[2, 1] - T[1, 1] * T[2, 0]))
+    return 3 if det < 0 else 0
+
+
 def pose(array, name):
     """Return a 4x4 rigid transform as float64 or raise ``ValueError``.
 
     Checks the shape, the last row ``[0, 0, 0, 1]`` and that the rotation block
-    is orthonormal with determinant +1 (to 1e-6).
+    is orthonormal with determinant +1 (to 1e-6), compiled: it runs on every pose a
+    servo step passes between modules.
     """
-    T = matrix(array, (4, 4), name)
-    if not np.all(np.isfinite(T)):
+    T = np.ascontiguousarray(matrix(array, (4, 4), name))
+    problem = _rigid_problem(T)
+    if problem == 1:
         raise ValueError(f"{name}: expected finite values, got {T!r}")
-    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+    if problem == 2:
         raise ValueError(f"{name}: expected last row [0, 0, 0, 1], got {T[3]}")
-    R = T[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+    if problem == 3:
         raise ValueError(f"{name}: rotation block is not a proper rotation")
     return T
 
