@@ -116,7 +116,9 @@ def sweep_plan_text(name, plan):
     """The sweep's size and estimated cost before reuse."""
     return (f"sweep {name}: {plan['sequences']} sequences ({plan['frames']} frames), "
             f"{plan['render_units']} render, {plan['score_units']} score and "
-            f"{plan['servo_units']} servo units; estimated "
+            f"{plan['servo_units']} servo units"
+            + (f", {plan['domain_units']} domain units ({plan['trials']} servo trials)"
+               if plan.get("domain_units") else "") + "; estimated "
             f"{plan['estimated_render_s'] / 60:.1f} min of rendering and "
             f"{plan['estimated_track_s'] / 60:.1f} min of tracking (one core's time; divide "
             f"by the workers), before reuse")
@@ -127,7 +129,32 @@ def sweep_jobs_text(jobs):
     return "\n".join(
         f"  {j['render_key']}  seed {j['seed']}  "
         f"{', '.join(f'{k}={v}' for k, v in j['labels'].items())}  -> "
-        f"{', '.join([*j['trackers'], *(s['law'] for s in j['servo'])])}" for j in jobs)
+        f"{', '.join([*j['trackers'], *(s['law'] for s in j['servo'])])}"
+        + "".join(f", {n} trials of {law}" for law, n in _trials_per_law(j).items())
+        for j in jobs)
+
+
+def _trials_per_law(job):
+    out = {}
+    for u in job.get("domain", []):
+        out[u["law"]] = out.get(u["law"], 0) + len(u["trials"])
+    return out
+
+
+def domain_text(stats):
+    """Per law of a sampled sweep: converged of counted trials, the rate's interval, the
+    failing outcomes that occurred."""
+    lines = []
+    for law, d in stats["laws"].items():
+        s = d["success"]
+        rate = "n/a" if s["rate"] is None else \
+            f"{100 * s['rate']:.0f} % [{100 * s['low']:.0f}, {100 * s['high']:.0f}]"
+        other = ", ".join(f"{o} {n}" for o, n in d["outcomes"].items()
+                          if n and o != "converged")
+        lines.append(f"  {law}: {s['successes']} of {s['n']} converged, {rate} "
+                     f"({100 * stats['level']:.0f} % Clopper-Pearson)"
+                     + (f"; {other}" if other else ""))
+    return "\n".join(lines)
 
 
 def sweep_done_text(name, doc, out):
@@ -142,6 +169,8 @@ def sweep_done_text(name, doc, out):
                   for r in doc.get("recomputed", [])[:5]]
     lines += [f"  failed: {f['sequence']} {f['unit']} {f['tracker']}: {f['message']}"
               for f in doc["failures"][:5]]
+    if doc.get("domain_statistics"):
+        lines.append(domain_text(doc["domain_statistics"]))
     return "\n".join(lines)
 
 

@@ -122,7 +122,7 @@ def prepare(spec, base_dir):
     return scene, law, source, config_from_spec(spec), state, robot, initial
 
 
-def _run(scene, law, source, cfg, state, robot, frames_dir, name, progress):
+def run_loop(scene, law, source, cfg, state, robot, frames_dir=None, name="", progress=None):
     """The loop, with a rendered source's session open (and its frames written to a
     dataset at ``frames_dir`` when given)."""
     from vsreplay.servo.rendered import FramesDataset, RenderedSource
@@ -155,7 +155,7 @@ def run_spec(spec, base_dir=".", frames_dir=None, progress=None):
         Called with 1 after each step.
     """
     scene, law, source, cfg, state, robot, initial = prepare(spec, Path(base_dir))
-    result = _run(scene, law, source, cfg, state, robot, frames_dir, spec.name, progress)
+    result = run_loop(scene, law, source, cfg, state, robot, frames_dir, spec.name, progress)
     summary = metrics.servo_summary(result, scene.desired_cam2world)
     info = {"law": {"name": law.name, "description": law.description,
                     "reference": law.reference, "units": law.units,

@@ -47,6 +47,12 @@ class ServoScene:
     def has_points(self):
         return self.points_obj is not None and len(self.points_obj) >= 3
 
+    @property
+    def target_centroid(self):
+        """The mean of the point features (else of the outline samples), (3,) m in the
+        world: the centroid the twin projects each step."""
+        return (self.points_obj if self.has_points else self.contour_obj).mean(axis=0)
+
     @cached_property
     def desired_plane(self):
         """``(n, d)``: unit normal (3,) and distance (m) of the target plane ``z = 0`` in

@@ -40,6 +40,8 @@ class Control(_Model):
     damping: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 1e-3
     stop_out_of_view: bool = True
     on_lost: Literal["stop", "hold"] = "stop"
+    stall_time_s: Positive | None = None
+    stall_decrease: Annotated[float, Field(gt=0.0, lt=1.0, allow_inf_nan=False)] = 0.01
 
 
 class Noise(_Model):

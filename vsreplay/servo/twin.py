@@ -7,7 +7,8 @@ scaled, direction kept) and applied over ``dt``: exactly on SE(3) for the free c
 ``dq = J⁺ v`` by a damped pseudo-inverse). The run stops when the error has stayed below
 the tolerance for ``converge_steps`` steps, or on divergence, a feature leaving the image,
 a joint limit, a singularity, features that cannot be computed, an interaction matrix of
-too low a rank ("degenerate"), or the step cap.
+too low a rank ("degenerate"), a stall above the tolerance ("local_minimum", when
+``stall_time_s`` is set), or the step cap.
 """
 
 import math
@@ -29,7 +30,7 @@ from vsreplay.servo.laws import (
 from vsreplay.servo.laws import screw as law_screw
 
 STOP_REASONS = ("converged", "diverged", "out_of_view", "joint_limit", "singularity", "lost",
-                "degenerate", "step_cap")
+                "degenerate", "local_minimum", "step_cap")
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,12 @@ class ServoConfig:
     on_lost : {"stop", "hold"}
         When the source measures nothing (a tracker lost): stop with "lost", or hold still
         (zero screw) and wait for the features to come back, until the step cap.
+    stall_time_s : float or None
+        A local minimum: the run stops ("local_minimum") when ``‖e‖``, above
+        ``tolerance``, has fallen by less than the fraction ``stall_decrease`` over the
+        last ``stall_time_s`` (rounded up to whole steps); None: never.
+    stall_decrease : float
+        See ``stall_time_s`` (a fraction, 0.01: 1 %).
     """
 
     gain: float = 0.5
@@ -84,6 +91,15 @@ class ServoConfig:
     damping: float = 1e-3
     stop_out_of_view: bool = True
     on_lost: str = "stop"
+    stall_time_s: float | None = None
+    stall_decrease: float = 0.01
+
+    @property
+    def stall_steps(self):
+        """``stall_time_s`` in steps (rounded up; 0: no stall rule)."""
+        if self.stall_time_s is None:
+            return 0
+        return max(1, math.ceil(self.stall_time_s / self.dt_s - 1e-9))
 
     def gain_at(self, error_norm):
         """λ at ``‖e‖`` (1/s)."""
@@ -353,8 +369,9 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
     rows = []
     below, e0, reason, converged_at = 0, None, "step_cap", None
     exact = isinstance(source, TruthSource)
-    centroid_obj = (scene.points_obj if scene.has_points else scene.contour_obj).mean(axis=0)
+    centroid_obj = scene.target_centroid
     v_prev = np.zeros(6)
+    norms, stall = [], cfg.stall_steps  # ‖e‖ of every step (NaN: held), the stall window
     for k in range(cfg.max_steps + 1):
         q_k, cam2world, J, jm, manip = state, state, None, np.nan, np.nan
         if robot is not None:
@@ -381,6 +398,9 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
                 reason = "out_of_view"
             elif robot is not None and manip < cfg.min_manipulability:
                 reason = "singularity"
+            elif stalled(norms, en, stall, cfg):
+                reason = "local_minimum"
+        norms.append(en if e is not None else np.nan)
         stop = reason != "step_cap" or k == cfg.max_steps
         if not stop and not hold:
             v, status = ctrl.screw(meas, s, e, en)
@@ -411,6 +431,15 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
                      converged_at if reason == "converged" else None)
     result.source_arrays = source.arrays() if hasattr(source, "arrays") else {}
     return result
+
+
+def stalled(norms, en, window, cfg):
+    """Whether ``‖e‖`` = ``en``, above the tolerance, has fallen by less than the fraction
+    ``cfg.stall_decrease`` since ``window`` steps ago (``norms``: ``‖e‖`` of the steps
+    before this one, NaN where held; a window through a held step never stalls)."""
+    if window == 0 or len(norms) < window or en < cfg.tolerance:
+        return False
+    return en >= (1.0 - cfg.stall_decrease) * norms[-window]
 
 
 def _robot_step(robot, q, J, v, cfg):

@@ -23,11 +23,13 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from vsreplay.errors import InputError
 from vsreplay.outputs import atomic_file, check_destination, json_text, write_file_atomic
 from vsreplay.sweeps import units
+from vsreplay.sweeps.sampling import draw, initial_pose, pose_offsets, trial_draws
 from vsreplay.sweeps.spec import combinations, sequence_spec
 
 MARKER = ".vsreplay-sweep"
@@ -60,24 +62,29 @@ def plan_sweep(spec, base_dir, allow_outside=False):
     tfile = trackers_file(spec, base_dir)
     trackers = units.tracker_plan(spec.trackers, tfile)
     info = units.versions()
+    draws = None if spec.samples is None else draw(spec.sample, spec.samples, spec.sample_seed)
     jobs = []
     for labels, values, seed in combinations(spec):
         synth, path = sequence_spec(spec, base_dir, values, seed)
         data = synth.resolved()
         files = _file_inputs(synth, path, allow_outside)
         rkey = units.render_key({"spec": data, "files": files} if files else data, info)
-        servo = []
+        servo, domain = [], []
         for law in spec.laws:
             sdata = servo_spec_data(spec, path, values, seed, law, tfile)
             sspec = parse_servo_spec(sdata, f"sweep '{spec.name}', law {law}")
-            prepare(sspec, path.parent)  # a law that does not fit, a robot out of reach
+            # a law that does not fit, a robot out of reach
+            scene = prepare(sspec, path.parent)[0]
             # the key holds what the servo spec only names: the sequence's scenario content
             # and, for a replay: source, the replay run's content
             inputs = {"servo": sspec.resolved(), "synth": data, "files": files,
                       "replay": _replay_inputs(sspec.source),
                       **units.source_tracker_inputs(sspec.source, tfile)}
-            servo.append({"law": law, "spec": sspec.resolved(),
-                          "key": units.unit_key("servo", inputs, info)})
+            if draws is None:
+                servo.append({"law": law, "spec": sspec.resolved(),
+                              "key": units.unit_key("servo", inputs, info)})
+            else:
+                domain += _domain_units(spec, law, sspec, scene, draws, inputs, info)
         jobs.append({"spec": data, "base_dir": str(path.parent), "render_key": rkey,
                      "score_keys": {t: units.score_key(rkey, trackers[t]["key"],
                                                        spec.fail_px, info)
@@ -85,6 +92,7 @@ def plan_sweep(spec, base_dir, allow_outside=False):
                      "trackers": list(spec.trackers), "tracker_plan": trackers,
                      "labels": labels, "seed": int(seed),
                      "fail_px": spec.fail_px, "frames": synth.frames, "servo": servo,
+                     "domain": domain,
                      "allow_outside": bool(allow_outside), "versions": info,
                      "pixels": synth.camera.width * synth.camera.height})
     keys = [j["render_key"] for j in jobs]
@@ -92,6 +100,32 @@ def plan_sweep(spec, base_dir, allow_outside=False):
         raise InputError(f"sweep '{spec.name}': two combinations give the same sequence (an "
                          f"axis whose values do not change the spec?)")
     return jobs
+
+
+def _domain_units(spec, law, sspec, scene, draws, inputs, info):
+    """The domain units of one law on one combination: its trials from the sampled initial
+    poses, ``trials_per_unit`` a unit (each trial: its index, initial pose as ``t_m`` and
+    ``thetau_deg``, sampled fields and recorded draws)."""
+    from vsreplay.geometry import se3
+
+    centroid = scene.target_centroid
+    trials = []
+    for i in range(spec.samples):
+        picks, paths, columns = trial_draws(draws, i)
+        T = initial_pose(scene.desired_cam2world, centroid, picks)
+        angle, distance = pose_offsets(T, scene.desired_cam2world, centroid)
+        thetau = se3.thetau(T[:3, :3])
+        trials.append({"sample": i, "initial": {"t_m": T[:3, 3].tolist(),
+                                                "thetau_deg": np.rad2deg(thetau).tolist()},
+                       "set": paths, "columns": {**columns, "initial_rotation_deg": angle,
+                                                 "initial_distance_m": distance}})
+    out, n = [], spec.trials_per_unit
+    for start in range(0, len(trials), n):
+        part = trials[start:start + n]
+        key = units.unit_key("domain", {**inputs, "trials": [
+            {k: t[k] for k in ("sample", "initial", "set")} for t in part]}, info)
+        out.append({"law": law, "spec": sspec.resolved(), "key": key, "trials": part})
+    return out
 
 
 def _file_inputs(synth, path, allow_outside=False):
@@ -128,7 +162,10 @@ def estimate(jobs):
                   for t in j["trackers"]) / 1e3
     return {"sequences": len(jobs), "render_units": len(jobs) if jobs[0]["trackers"] else 0,
             "score_units": sum(len(j["trackers"]) for j in jobs),
-            "servo_units": sum(len(j["servo"]) for j in jobs), "frames": frames,
+            "servo_units": sum(len(j["servo"]) for j in jobs),
+            "domain_units": sum(len(j.get("domain", [])) for j in jobs),
+            "trials": sum(len(u["trials"]) for j in jobs for u in j.get("domain", [])),
+            "frames": frames,
             "estimated_render_s": render_s, "estimated_track_s": track_s}
 
 
@@ -381,6 +418,32 @@ def results_frame(rows, by="tracker"):
     return df.sort_values(["sequence", by], kind="stable").reset_index(drop=True)
 
 
+def domain_frame(trials):
+    """The domain results: one row per trial (sequence, seed, law, sample, the axes, the
+    draws, the outcome and figures), sorted by sequence, law and sample; no unit status
+    or timing."""
+    df = pd.DataFrame(trials)
+    df = df.drop(columns=[c for c in ("status", "unit_message", "seconds", "unit",
+                                      "domain_unit") if c in df.columns])
+    first = ["sequence", "seed", "law", "sample"]
+    first += [c for c in df.columns if c.startswith(("axis:", "sample:", "initial_"))]
+    df = df[first + [c for c in df.columns if c not in first]]
+    return df.sort_values(["sequence", "law", "sample"], kind="stable").reset_index(drop=True)
+
+
+def _domain_unit_rows(trials):
+    """One units.parquet row per domain unit (its trials share its status and time)."""
+    seen, out = set(), []
+    for r in trials:
+        if r["domain_unit"] in seen:
+            continue
+        seen.add(r["domain_unit"])
+        out.append({"unit": "domain", "sequence": r["sequence"], "law": r["law"],
+                    "tracker": None, "status": r["status"], "message": r["unit_message"],
+                    "seconds": r["seconds"], "key": r["domain_unit"]})
+    return out
+
+
 def _write_parquet(df, path):
     with atomic_file(path, "sweep results") as tmp:
         df.to_parquet(tmp, index=False)
@@ -388,15 +451,21 @@ def _write_parquet(df, path):
 
 def write_results(out, spec, jobs, rows, seconds, executor):
     """results.parquet (servo_results.parquet), units.parquet and sweep.json."""
+    from vsreplay.sweeps.domainstats import domain_statistics
     from vsreplay.sweeps.summary import servo_statistics, sweep_statistics
 
     score = [r for r in rows if r["unit"] == "score"]
     servo = [r for r in rows if r["unit"] == "servo"]
+    trials = [r for r in rows if r["unit"] == "trial"]
+    rows = [r for r in rows if r["unit"] != "trial"] + _domain_unit_rows(trials)
     res = results_frame(score) if score else pd.DataFrame(
         columns=["sequence", "seed", "tracker"])
     _write_parquet(res, out / "results.parquet")
     if servo:
         _write_parquet(results_frame(servo, by="law"), out / "servo_results.parquet")
+    domain = domain_frame(trials) if trials else None
+    if trials:
+        _write_parquet(domain, out / "domain_results.parquet")
     df = pd.DataFrame(rows)
     names = df["tracker"] if "tracker" in df.columns else pd.Series([None] * len(df))
     laws = df["law"] if "law" in df.columns else pd.Series([None] * len(df))
@@ -418,7 +487,8 @@ def write_results(out, spec, jobs, rows, seconds, executor):
            "axes": [a.label for a in spec.axes],
            "statistics": sweep_statistics(res, spec) if score else None,
            "servo_statistics": servo_statistics(results_frame(servo, by="law"), spec)
-           if servo else None}
+           if servo else None,
+           "domain_statistics": domain_statistics(domain, spec) if trials else None}
     write_file_atomic(out / "sweep.json", json_text(doc), what="sweep.json")
     return doc
 

@@ -22,6 +22,16 @@
     values = [[[0.0, 0.0], [1.0, 0.0]], [[0.0, 0.0], [0.5, 0.4], [1.0, 0.4]]]
     labels = [0.0, 0.4]                   # what the reports plot (numbers or names)
 
+With ``samples = N`` and ``[[sample]]`` entries (see :mod:`vsreplay.sweeps.sampling`), each
+law instead runs N trials per combination from sampled initial poses, the same N for
+every law (paired), in units of ``trials_per_unit`` trials::
+
+    samples = 1000
+    sample_seed = 7
+    [[sample]]
+    quantity = "rotation_deg"             # about a uniformly random axis
+    uniform = [0.0, 90.0]
+
 The plan is the product of the axes' values and the seeds (or only the combinations
 listed in ``subset``, as ``{axis name = label}`` tables); every combination is one
 rendered sequence, scored by every tracker, and one servo trial per law (the servo
@@ -38,9 +48,12 @@ import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
 from vsreplay.errors import SpecError
+from vsreplay.sweeps.sampling import Sample, check_samples
 from vsreplay.synth.spec import _format_error, _Model
 
 MAX_SWEEP_SEQUENCES = 10_000
+#: The most servo trials a sampled sweep may plan (combinations x seeds x samples x laws).
+MAX_SWEEP_TRIALS = 1_000_000
 
 
 def _all_numbers(values):
@@ -129,6 +142,10 @@ class SweepSpec(_Model):
     subset: tuple[dict[str, float | str], ...] | None = None
     fail_px: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 10.0
     trackers_file: str | None = None
+    samples: Annotated[int, Field(ge=1, le=MAX_SWEEP_TRIALS)] | None = None
+    sample_seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
+    sample: tuple[Sample, ...] = ()
+    trials_per_unit: Annotated[int, Field(ge=1, le=10_000)] = 50
 
     @model_validator(mode="after")
     def _names(self):
@@ -141,6 +158,17 @@ class SweepSpec(_Model):
             raise ValueError(f"'laws' lists a law twice: {self.laws}")
         if not self.trackers and not self.laws:
             raise ValueError("nothing to run: give 'trackers', 'laws' or both")
+        if self.samples is not None and self.trackers and "trackers" in self.model_fields_set:
+            raise ValueError("'samples' draws servo trials, which score no tracker: leave "
+                             "'trackers' out (a rendered source names its tracker)")
+        if (self.samples is None) != (not self.sample):
+            raise ValueError("give 'samples' (how many trials) and [[sample]] entries "
+                             "together")
+        if self.samples is not None and not self.laws:
+            raise ValueError("'samples' draws initial poses of servo trials: give 'laws'")
+        check_samples(self.sample)
+        if self.samples is not None and "trackers" not in self.model_fields_set:
+            object.__setattr__(self, "trackers", ())  # a sampled sweep renders nothing
         return self
 
     def resolved(self):
@@ -149,6 +177,9 @@ class SweepSpec(_Model):
         data = self.model_dump(mode="json")
         if data["trackers_file"] is None:
             del data["trackers_file"]
+        if data["samples"] is None:  # a sweep without samples keeps the hash it had
+            for k in ("samples", "sample_seed", "sample", "trials_per_unit"):
+                del data[k]
         return data
 
 
@@ -198,6 +229,11 @@ def combinations(spec):
     if count > MAX_SWEEP_SEQUENCES:
         raise SpecError(f"sweep '{spec.name}': {count} sequences, more than the limit "
                         f"{MAX_SWEEP_SEQUENCES}")
+    trials = count * (spec.samples or 0) * len(spec.laws)
+    if trials > MAX_SWEEP_TRIALS:
+        raise SpecError(f"sweep '{spec.name}': {trials} servo trials ({count} sequences x "
+                        f"{spec.samples} samples x {len(spec.laws)} laws), more than the "
+                        f"limit {MAX_SWEEP_TRIALS}")
     chosen = set()
     for e in entries:
         ranges = [[e[i]] if i in e else range(len(g)) for i, g in enumerate(grids)]

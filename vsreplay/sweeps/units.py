@@ -4,10 +4,11 @@ A **render unit** is a resolved synth spec (with its seed): its dataset goes to
 ``UNITS/datasets/<key>``. A **score unit** is a render unit's key, a tracker and the
 failure threshold: its run folder goes to ``UNITS/runs/<key>``. A **servo unit** is a
 resolved servo spec (the sequence's scenario overrides, a law, a source): its servo run
-goes to ``UNITS/servo/<key>``. A key is the first 20 hex
-digits of the sha256 of the canonical JSON of the unit's inputs and of what decides the
-output's bytes (the vsreplay version, the dataset format and metric spec versions, the
-versions of the packages that render). A unit writes its output atomically
+goes to ``UNITS/servo/<key>``. A **domain unit** is a servo spec and a list of sampled
+trials (initial poses, sampled fields): its trials table goes to ``UNITS/domain/<key>``.
+A key is the first 20 hex digits of the sha256 of the canonical JSON of the unit's inputs
+and of what decides the output's bytes (the vsreplay version, the dataset format and
+metric spec versions, the versions of the packages that render). A unit writes its output atomically
 (:mod:`vsreplay.outputs`), then, last, its digest beside it (``.KEY.digest.json``: the
 sha256 of every file, and for a score unit its dataset's digest). A unit is reused only
 when its digest matches every file now: a sweep killed half-way resumes where it stopped,
@@ -264,7 +265,9 @@ def _servo_row(job, trial, status, run=None, message="", seconds=0.0):
 def failed_rows(job, message):
     """Every row of a job that could not run at all."""
     return [*(_row(job, t, "failed", message=message) for t in job["trackers"]),
-            *(_servo_row(job, s, "failed", message=message) for s in job.get("servo", []))]
+            *(_servo_row(job, s, "failed", message=message) for s in job.get("servo", [])),
+            *(r for u in job.get("domain", []) for r in _domain_rows(job, u, "failed",
+                                                                     message=message))]
 
 
 def _servo(job, trial, root):
@@ -289,6 +292,84 @@ def _servo(job, trial, root):
     _, _, run = run_to_folder(spec, job["base_dir"], path, replace=path.exists())
     record_digest(path)
     return run, status, time.perf_counter() - t0, reason
+
+
+#: Columns of a domain unit's trials.parquet (and of the sweep's domain results, after
+#: the sequence, seed, law and axes), in order.
+TRIAL_COLUMNS = ("sample", "outcome", "stop_reason", "steps", "time_to_converge_s",
+                 "path_length_ratio", "peak_linear_speed_mm_s", "peak_angular_speed_deg_s",
+                 "min_border_margin_px", "out_of_view_step", "out_of_view_feature",
+                 "out_of_view_side", "min_joint_margin", "closest_joint",
+                 "min_manipulability", "final_position_error_mm",
+                 "final_orientation_error_deg", "tracking_error_median_px", "steps_lost",
+                 "message")
+
+
+def _trials_table(unit, base_dir):
+    """Run a domain unit's trials: their table (:data:`TRIAL_COLUMNS`, one row a trial)."""
+    import pandas as pd
+
+    from vsreplay.servo.domain import TrialRunner
+    from vsreplay.servo.spec import parse_servo_spec, pose_matrix
+    from vsreplay.synth.spec import Pose
+
+    runner = TrialRunner(parse_servo_spec(unit["spec"], f"domain unit {unit['key']}"),
+                         Path(base_dir))
+    rows = []
+    for t in unit["trials"]:
+        initial = pose_matrix(Pose(**t["initial"]))
+        rows.append({"sample": t["sample"], **runner.run(initial, t["sample"], t["set"])})
+    df = pd.DataFrame(rows, columns=list(TRIAL_COLUMNS))
+    for col in ("out_of_view_step", "out_of_view_feature", "steps", "steps_lost"):
+        df[col] = df[col].astype("Int64")
+    return df
+
+
+def _domain(job, unit, root):
+    """A domain unit's trials table: ``(DataFrame, status, seconds, reason)``, reused when
+    its digest matches every file and it holds every trial."""
+    from vsreplay.errors import VsreplayError
+    from vsreplay.fileio import read_parquet
+    from vsreplay.outputs import AtomicDir, record_digest
+
+    path = Path(root) / "domain" / unit["key"]
+    _wait_for_writer(path)
+    reuse, status, reason = _reusable(path)
+    if reuse:
+        try:
+            df = read_parquet(path / "trials.parquet", "a domain unit's trials")
+            if list(df["sample"]) == [t["sample"] for t in unit["trials"]]:
+                return df, "reused", 0.0, ""
+        except (VsreplayError, KeyError):
+            pass
+    t0 = time.perf_counter()
+    df = _trials_table(unit, job["base_dir"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with AtomicDir(path, replace=lambda p: True, what="domain unit") as out:
+        df.to_parquet(out.tmp / "trials.parquet", index=False)
+        (out.tmp / "unit.json").write_text(json.dumps(
+            {"kind": "domain-unit", "key": unit["key"], "law": unit["law"],
+             "spec": unit["spec"], "trials": unit["trials"]}, sort_keys=True, indent=1))
+        out.commit()
+    record_digest(path)
+    # the rows as read back, whether computed or reused: the same bytes either way
+    df = read_parquet(path / "trials.parquet", "a domain unit's trials")
+    return df, status, time.perf_counter() - t0, reason
+
+
+def _domain_rows(job, unit, status, df=None, message="", seconds=0.0):
+    """One result row per trial of a domain unit (failed: every trial, its message)."""
+    head = {"unit": "trial", "sequence": job["render_key"], "seed": job["seed"],
+            "law": unit["law"], "domain_unit": unit["key"],
+            **{f"axis:{k}": v for k, v in job["labels"].items()}, "status": status,
+            "unit_message": message, "seconds": seconds}
+    if df is None:
+        return [{**head, "sample": t["sample"], **t["columns"], "outcome": "failed",
+                 "message": message} for t in unit["trials"]]
+    cols = {t["sample"]: t["columns"] for t in unit["trials"]}
+    return [{**head, **{k: v for k, v in rec.items() if k != "sample"},
+             "sample": rec["sample"], **cols[rec["sample"]]}
+            for rec in df.to_dict("records")]
 
 
 def prepare_worker(counter=None):
@@ -365,6 +446,12 @@ def run_sequence(job, root):
             rows.append(_servo_row(job, trial, status, run, message=reason, seconds=s))
         except errors as e:
             rows.append(_servo_row(job, trial, "failed", message=f"servo: {str(e)[:300]}"))
+    for unit in job.get("domain", []):
+        try:
+            df, status, s, reason = _domain(job, unit, root)
+            rows += _domain_rows(job, unit, status, df, message=reason, seconds=s)
+        except errors as e:
+            rows += _domain_rows(job, unit, "failed", message=f"domain: {str(e)[:300]}")
     return rows
 
 
@@ -391,5 +478,9 @@ def verify_job(job, root):
     for trial in job.get("servo", []):
         path = Path(root) / "servo" / trial["key"]
         out.append(("servo", trial["key"], digest_problem(path) if path.exists()
+                    else "missing"))
+    for unit in job.get("domain", []):
+        path = Path(root) / "domain" / unit["key"]
+        out.append(("domain", unit["key"], digest_problem(path) if path.exists()
                     else "missing"))
     return out
