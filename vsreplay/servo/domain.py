@@ -170,18 +170,60 @@ class TrialRunner:
                 return TrialRunner(spec.model_copy(update={"seed": self.spec.seed}),
                                    self.base_dir).run(initial_cam2world, index)
         cfg = config_from_spec(spec) if fields else self.cfg
-        state = np.asarray(initial_cam2world, dtype=np.float64)
-        if self.robot is not None:
-            try:
-                state = self.robot.inverse_kinematics(state, q0=self.q_desired)
-            except InputError as e:
-                return unreachable_row(str(e))
-            if np.any(self.robot.limit_margin(state) < 0):
-                return unreachable_row("initial pose: outside the joint limits")
+        state, problem = self._start(initial_cam2world)
+        if problem is not None:
+            return unreachable_row(problem)
         source = make_source(spec, self.scene, self.synth, self.synth_dir, self.base_dir)
         result = run_loop(self.scene, self.law, source, cfg, state, self.robot,
                           name=spec.name)
         return {**trial_row(result, self.scene, self.robot), "message": ""}
+
+
+    def batchable(self):
+        """Whether the trials can run as one batch (:mod:`vsreplay.servo.batch`): truth
+        features of a law with a batched form, a one-camera scene."""
+        from vsreplay.servo.batch import BATCH_LAWS
+
+        return (self.spec.source == "truth" and self.spec.law in BATCH_LAWS
+                and self.scene.stereo is None)
+
+    def run_many(self, initials, indices, fields=None):
+        """Trials from the initial poses ``initials`` (T, 4, 4), m, numbered ``indices``:
+        their rows, in order; as one batch where :meth:`batchable` and no field is sampled,
+        else one by one (:meth:`run`)."""
+        fields = fields or [None] * len(initials)
+        if not self.batchable() or any(fields):
+            return [self.run(T, i, f) for T, i, f in zip(initials, indices, fields,
+                                                         strict=True)]
+        from vsreplay.servo.batch import batch_rows, run_batch
+
+        rows, starts = [None] * len(initials), []
+        for j, T in enumerate(initials):
+            state, problem = self._start(T)
+            if problem is None:
+                starts.append((j, state))
+            else:
+                rows[j] = unreachable_row(problem)
+        if starts:
+            res = run_batch(self.scene, self.spec.law, self.cfg,
+                            np.stack([x for _, x in starts]), self.robot)
+            for (j, _), row in zip(starts, batch_rows(res, self.scene, self.robot),
+                                   strict=True):
+                rows[j] = row
+        return rows
+
+    def _start(self, initial_cam2world):
+        """``(initial state, None)``, or ``(None, why)`` for a pose the robot cannot take."""
+        state = np.asarray(initial_cam2world, dtype=np.float64)
+        if self.robot is None:
+            return state, None
+        try:
+            q = self.robot.inverse_kinematics(state, q0=self.q_desired)
+        except InputError as e:
+            return None, str(e)
+        if np.any(self.robot.limit_margin(q) < 0):
+            return None, "initial pose: outside the joint limits"
+        return q, None
 
 
 def _with_fields(spec, fields):

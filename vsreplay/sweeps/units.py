@@ -315,10 +315,10 @@ def _trials_table(unit, base_dir):
 
     runner = TrialRunner(parse_servo_spec(unit["spec"], f"domain unit {unit['key']}"),
                          Path(base_dir))
-    rows = []
-    for t in unit["trials"]:
-        initial = pose_matrix(Pose(**t["initial"]))
-        rows.append({"sample": t["sample"], **runner.run(initial, t["sample"], t["set"])})
+    trials = unit["trials"]
+    rows = runner.run_many([pose_matrix(Pose(**t["initial"])) for t in trials],
+                           [t["sample"] for t in trials], [t["set"] for t in trials])
+    rows = [{"sample": t["sample"], **r} for t, r in zip(trials, rows, strict=True)]
     df = pd.DataFrame(rows, columns=list(TRIAL_COLUMNS))
     for col in ("out_of_view_step", "out_of_view_feature", "steps", "steps_lost"):
         df[col] = df[col].astype("Int64")
