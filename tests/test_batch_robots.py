@@ -10,8 +10,8 @@ trial rows.
 import numpy as np
 import pytest
 
-from vsreplay.servo.batch import batch_rows, run_batch
-from vsreplay.servo.domain import TrialRunner, trial_row
+from vsreplay.servo.batch import run_batch
+from vsreplay.servo.domain import TrialRunner, batch_rows, trial_row
 from vsreplay.servo.runs import run_loop
 from vsreplay.servo.spec import load_servo_spec
 from vsreplay.servo.twin import TruthSource
@@ -53,7 +53,7 @@ def trials(request):
 
 
 def test_batched_trials_equal_pinocchios_step_for_step(trials):
-    runner, res, trace_T, trace_q, one = trials
+    _runner, res, trace_T, trace_q, one = trials
     for i, r in enumerate(one):
         assert res.stop_reason[i] == r.stop_reason and res.steps[i] == r.steps, i
         K = len(r.cam2world)

@@ -96,7 +96,7 @@ def test_each_entry_has_its_own_stream_and_the_same_seed_the_same_draws():
     assert draw(b, 50, 3)["control.gain"]["values"] == db["control.gain"]["values"]
     assert not np.array_equal(draw(a, 50, 4)["rotation_deg"]["values"],
                               da["rotation_deg"]["values"])
-    picks, paths, cols = trial_draws(db, 7)
+    _picks, paths, cols = trial_draws(db, 7)
     assert paths == {"control.gain": db["control.gain"]["values"][7]}
     assert cols["sample:rotation_deg"] == da["rotation_deg"]["values"][7]
     assert {f"sample:rotation_deg_axis_{c}" for c in "xyz"} <= set(cols)
@@ -247,7 +247,7 @@ def test_a_joint_limit(runners):
     s, e, en = ctrl.error(meas)
     v = twin._saturate(ctrl.screw(meas, s, e, en)[0], r.cfg)
     dq = K.damped_least_squares(r.robot.jacobian(q), v, r.cfg.damping)
-    q_next, _, outcome = K.joint_step(q, dq, r.robot.dq_max, r.robot.q_min, r.robot.q_max,
+    _q_next, _, outcome = K.joint_step(q, dq, r.robot.dq_max, r.robot.q_min, r.robot.q_max,
                                       r.cfg.dt_s, False)
     assert outcome == K.STEP_HIT
     past = np.flatnonzero((q + dq * r.cfg.dt_s < r.robot.q_min) |

@@ -112,6 +112,46 @@ def trial_row(result, scene, robot=None):
             "steps_lost": s["steps_lost"]}
 
 
+def batch_rows(res, scene, robot=None):
+    """Each trial of a :class:`~vsreplay.servo.batch.BatchResult` as a row of
+    :func:`trial_row` (the same figures and units)."""
+    from vsreplay.servo.metrics import pose_error
+
+    D = scene.desired_cam2world
+    rows = []
+    for i in range(len(res.steps)):
+        reason = str(res.stop_reason[i])
+        outcome = outcome_of(reason)
+        oov = int(res.out_of_view_step[i])
+        if outcome == "out_of_view" and oov == 0:
+            outcome = "starts_out_of_view"
+        straight = float(np.linalg.norm(D[:3, 3] - res.initial_cam2world[i, :3, 3]))
+        pos, rot = pose_error(res.final_cam2world[i], D)
+        joint, margin = None, None
+        if robot is not None:
+            j = int(np.argmin(res.min_joint_margin[i]))
+            joint, margin = robot.joint_names[j], float(res.min_joint_margin[i, j])
+        converged = reason == "converged"
+        rows.append({
+            "outcome": outcome, "stop_reason": reason, "steps": int(res.steps[i]),
+            "time_to_converge_s": float(res.converged_at[i] * res.dt_s) if converged
+            else None,
+            "path_length_ratio": float(res.path_length_m[i]) / straight
+            if straight > 1e-12 else None,
+            "peak_linear_speed_mm_s": 1e3 * float(res.peak_linear_speed_m_s[i]),
+            "peak_angular_speed_deg_s": float(np.rad2deg(res.peak_angular_speed_rad_s[i])),
+            "min_border_margin_px": float(res.min_border_margin_px[i]),
+            "out_of_view_step": None if oov < 0 else oov,
+            "out_of_view_feature": None if oov < 0 else int(res.out_of_view_feature[i]),
+            "out_of_view_side": None if oov < 0 else str(res.out_of_view_side[i]),
+            "min_joint_margin": margin, "closest_joint": joint,
+            "min_manipulability": None if robot is None else float(res.min_manipulability[i]),
+            "final_position_error_mm": 1e3 * pos,
+            "final_orientation_error_deg": float(np.rad2deg(rot)),
+            "tracking_error_median_px": None, "steps_lost": None, "message": ""})
+    return rows
+
+
 def unreachable_row(message):
     """The row of a trial whose initial pose the robot cannot take (no steps run)."""
     row = dict.fromkeys(["stop_reason", *UNITS, "out_of_view_side", "closest_joint"])
@@ -195,7 +235,7 @@ class TrialRunner:
         if not self.batchable() or any(fields):
             return [self.run(T, i, f) for T, i, f in zip(initials, indices, fields,
                                                          strict=True)]
-        from vsreplay.servo.batch import batch_rows, run_batch
+        from vsreplay.servo.batch import run_batch
 
         rows, starts = [None] * len(initials), []
         for j, T in enumerate(initials):
