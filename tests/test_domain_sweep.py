@@ -47,7 +47,7 @@ def local(tmp_path_factory):
 
 
 def test_every_trial_is_a_row_with_its_draws_and_outcome(local):
-    spec, _, root, doc = local
+    _, _, root, doc = local
     assert doc["counts"] == {"computed": 6}            # 2 laws x ceil(8 / 3) units
     df = pd.read_parquet(root / "local" / "domain_results.parquet")
     assert len(df) == 16 and sorted(set(df["law"])) == ["ibvs", "pbvs"]
@@ -150,3 +150,68 @@ def test_the_cli_says_each_laws_rate_and_a_sampled_field_reaches_the_trials(tmp_
         assert other["steps"] != row["steps"]
     _, res = read_sweep(tmp_path / "out")
     assert res.empty
+
+
+# --------------------------------------------------------------------------- the gate
+
+
+def _gate(folder, servo):
+    from vsreplay.reports.gate import parse_gate_config, run_gate
+
+    return run_gate(folder, parse_gate_config({"sweep": {"servo": servo}}, "gate.toml"))
+
+
+def test_the_gate_checks_each_laws_rates_against_the_trials(local):
+    from scipy.stats import beta
+
+    _, _, root, _ = local
+    folder = root / "local"
+    df = pd.read_parquet(folder / "domain_results.parquet")
+    g = df[(df["law"] == "ibvs") & ~df["outcome"].isin(["unreachable", "starts_out_of_view"])]
+    k, n = int((g["outcome"] == "converged").sum()), len(g)
+    rate, low = k / n, (0.0 if k == 0 else beta.ppf(0.025, k, n - k + 1))
+    res = _gate(folder, {"laws": ["ibvs"], "min_success_rate": rate,
+                         "min_success_lower": min(1.0, low + 1e-6),
+                         "max_out_of_view_rate": 1.0})
+    checks = {c.kind: c for c in res.checks}
+    assert checks["min_success_rate"].passed and checks["min_success_rate"].value == rate
+    assert checks["min_success_lower"].value == pytest.approx(low, abs=1e-12)
+    assert not checks["min_success_lower"].passed         # 1e-6 above the bound
+    assert f"{k} of {n} trials" in checks["min_success_rate"].message
+    assert res.exit_code == 1
+
+
+def test_the_gates_not_worse_between_laws_is_the_conditional_exact_bound(local):
+    from scipy.stats import beta
+
+    _, _, root, _ = local
+    folder = root / "local"
+    df = pd.read_parquet(folder / "domain_results.parquet")
+    ok = {law: df[df["law"] == law].set_index("sample")["outcome"] == "converged"
+          for law in ("ibvs", "pbvs")}
+    valid = {law: ~df[df["law"] == law].set_index("sample")["outcome"].isin(
+        ["unreachable", "starts_out_of_view"]) for law in ("ibvs", "pbvs")}
+    both = valid["ibvs"] & valid["pbvs"]
+    a, b = ok["ibvs"][both], ok["pbvs"][both]
+    ka, kb, n = int((a & ~b).sum()), int((~a & b).sum()), int(both.sum())
+    m = ka + kb
+    bound = 0.0 if m == 0 else (2 * (0.0 if ka == 0 else beta.ppf(0.05, ka, kb + 1)) - 1) * m / n
+    res = _gate(folder, {"not_worse": [{"a": "ibvs", "b": "pbvs", "margin": 1.0}]})
+    (c,) = res.checks
+    assert c.value == pytest.approx(bound, abs=1e-12) and c.passed
+    assert f"over {n} paired trials" in c.message
+
+
+@pytest.mark.parametrize("servo, message", [
+    ({"laws": ["nope"], "min_success_rate": 0.5}, "'nope' is not a law of the sweep"),
+    ({"min_success_rate": 1.5}, "field 'sweep.servo.min_success_rate': expected a fraction"),
+    ({"max_success": 0.5}, "field 'sweep.servo': unknown key 'max_success'"),
+    ({}, "field 'sweep.servo': expected one of min_success_rate"),
+    ({"not_worse": [{"a": "ibvs", "b": "pbvs"}]}, "expected a, b and margin"),
+])
+def test_bad_servo_gates_are_refused(local, servo, message):
+    from vsreplay.errors import InputError
+
+    _, _, root, _ = local
+    with pytest.raises(InputError, match=message.replace("(", r"\(").replace("[", r"\[")):
+        _gate(root / "local", servo)

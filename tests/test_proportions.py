@@ -89,3 +89,27 @@ def test_success_rate_of_boolean_trials():
         success_rate(np.array([1, 0, 1]))
     with pytest.raises(ValueError, match="method"):
         success_rate(np.array([True]), method="jeffreys")
+
+
+def test_the_paired_difference_bound_by_hand_and_its_coverage():
+    from scipy.stats import beta
+
+    from vsreplay.sweeps.proportions import paired_difference_lower_bound
+
+    a = np.array([1, 1, 1, 0, 1, 0, 1, 1, 0, 1], bool)
+    b = np.array([1, 0, 0, 0, 1, 1, 1, 0, 0, 1], bool)
+    r = paired_difference_lower_bound(a, b)
+    assert (r["n"], r["a_only"], r["b_only"]) == (10, 3, 1)
+    assert r["difference"] == pytest.approx(0.2, abs=1e-15)
+    assert r["bound"] == pytest.approx((2 * beta.ppf(0.05, 3, 2) - 1) * 4 / 10, abs=1e-12)
+    assert paired_difference_lower_bound(a, a)["bound"] == 0.0
+    assert paired_difference_lower_bound(np.zeros(0, bool), np.zeros(0, bool))["bound"] is None
+    # coverage: pairs with P(a only) = 0.15, P(b only) = 0.05, so P(a) - P(b) = 0.1; the
+    # one-sided 95 % bound lies below 0.1 in at least 95 % of samples (less 3 sd of 4000)
+    rng = np.random.default_rng(12)
+    hits = 0
+    for _ in range(4000):
+        u = rng.uniform(size=60)
+        a, b = (u < 0.15) | (u > 0.6), (u >= 0.15) & (u < 0.2) | (u > 0.6)
+        hits += paired_difference_lower_bound(a, b)["bound"] <= 0.1
+    assert hits / 4000 >= 0.95 - 3 * np.sqrt(0.95 * 0.05 / 4000)

@@ -27,7 +27,23 @@ Sweep folders are gated by a ``[sweep]`` part, on the statistics over sequences:
     a = "seed"                     # (one-sided paired bootstrap bound of mean(a - b))
     b = "ecc"
     metric = "failures_per_100_frames"
-    margin = 5.0 A metric whose
+    margin = 5.0
+
+A sampled servo sweep (``samples``) is gated by ``[sweep.servo]`` on each law's trials
+(the counted ones: valid starts)::
+
+    [sweep.servo]
+    laws = ["pose-fp"]             # the laws the rates apply to (default all)
+    min_success_rate = 0.9         # converged / counted trials
+    min_success_lower = 0.85       # the lower end of its exact 95 % interval
+    max_out_of_view_rate = 0.05    # a feature left the image
+    max_out_of_view_upper = 0.1    # the upper end of its exact 95 % interval
+    [[sweep.servo.not_worse]]      # law a's success rate not below b's by more than the
+    a = "pose-fp"                  # margin (one-sided 95 % bound on the same initial poses)
+    b = "pbvs"
+    margin = 0.02
+
+A metric whose
 value is missing or None (not computable on that run) fails its checks. Results are
 written as Markdown or JUnit XML (one testcase per check) by
 :mod:`vsreplay.reports.gate_output`. The CLI maps a passed gate to exit status 0, a failed one to 1
@@ -96,6 +112,23 @@ class NotWorse:
     margin: float
 
 
+#: ``[sweep.servo]`` rate checks: (comparison, outcome, statistic of its rate).
+SERVO_KINDS = {"min_success_rate": (">=", "converged", "rate"),
+               "min_success_lower": (">=", "converged", "low"),
+               "max_out_of_view_rate": ("<=", "out_of_view", "rate"),
+               "max_out_of_view_upper": ("<=", "out_of_view", "high")}
+
+
+@dataclass(frozen=True)
+class ServoGate:
+    """The ``[sweep.servo]`` part: rate checks per law, ``not_worse`` between laws (their
+    ``metric`` is "success_rate", ``margin`` a fraction)."""
+
+    checks: tuple[tuple[str, float], ...] = ()
+    not_worse: tuple[NotWorse, ...] = ()
+    laws: tuple[str, ...] | None = None
+
+
 @dataclass(frozen=True)
 class SweepGate:
     """The ``[sweep]`` part of a configuration."""
@@ -103,6 +136,7 @@ class SweepGate:
     thresholds: tuple[Threshold, ...] = ()
     not_worse: tuple[NotWorse, ...] = ()
     trackers: tuple[str, ...] | None = None
+    servo: ServoGate | None = None
 
 
 @dataclass(frozen=True)
@@ -172,7 +206,8 @@ class Check:
         """The requirement, e.g. ``<= 0.5`` or ``<= 5.85 (1.5 x baseline)``."""
         if self.kind == "not_worse":
             return f"mean(a - b) within {_num(self.limit)} (one-sided 95 % bound)"
-        op, relative = KINDS.get(self.kind) or (SWEEP_KINDS[self.kind][0], False)
+        op, relative = KINDS.get(self.kind) or ((SWEEP_KINDS.get(self.kind)
+                                                 or SERVO_KINDS[self.kind])[0], False)
         op = _SHOWN[op][0]
         if not relative:
             return f"{op} {_num(self.threshold)}"
@@ -299,10 +334,10 @@ def _parse_sweep_gate(part, where):
 
     if not isinstance(part, dict):
         raise InputError(f"{where}: field 'sweep': expected a table, found {_type(part)}")
-    if set(part) - {"metrics", "not_worse", "trackers"}:
-        extra = sorted(set(part) - {"metrics", "not_worse", "trackers"})
+    if set(part) - {"metrics", "not_worse", "trackers", "servo"}:
+        extra = sorted(set(part) - {"metrics", "not_worse", "trackers", "servo"})
         raise InputError(f"{where}: field 'sweep': unknown key {extra[0]!r}; expected "
-                         f"metrics, not_worse and trackers")
+                         f"metrics, not_worse, trackers and servo")
     if not isinstance(part.get("metrics", {}), dict):
         raise InputError(f"{where}: field 'sweep.metrics': expected a table of "
                          f"[sweep.metrics.NAME] tables, found {_type(part['metrics'])}")
@@ -347,11 +382,55 @@ def _parse_sweep_gate(part, where):
             raise InputError(f"{where}: field '{f}.margin': expected a number >= 0, found "
                              f"{m!r}")
         nw.append(NotWorse(str(entry["a"]), str(entry["b"]), entry["metric"], float(m)))
-    if not thresholds and not nw:
-        raise InputError(f"{where}: field 'sweep': expected [sweep.metrics.NAME] tables or "
-                         f"[[sweep.not_worse]] entries, found none")
+    servo = _parse_servo_gate(part["servo"], where) if "servo" in part else None
+    if not thresholds and not nw and servo is None:
+        raise InputError(f"{where}: field 'sweep': expected [sweep.metrics.NAME] tables, "
+                         f"[[sweep.not_worse]] entries or a [sweep.servo] part, found none")
     return SweepGate(tuple(thresholds), tuple(nw),
-                     None if trackers is None else tuple(trackers))
+                     None if trackers is None else tuple(trackers), servo)
+
+
+def _parse_servo_gate(part, where):
+    """The ``[sweep.servo]`` part (see the module docstring)."""
+    f = "sweep.servo"
+    if not isinstance(part, dict):
+        raise InputError(f"{where}: field '{f}': expected a table, found {_type(part)}")
+    known = {*SERVO_KINDS, "laws", "not_worse"}
+    if set(part) - known:
+        raise InputError(f"{where}: field '{f}': unknown key {sorted(set(part) - known)[0]!r}"
+                         f"; expected {', '.join(sorted(known))}")
+    laws = part.get("laws")
+    if laws is not None and (not isinstance(laws, list) or not all(
+            isinstance(x, str) for x in laws)):
+        raise InputError(f"{where}: field '{f}.laws': expected a list of law names, found "
+                         f"{laws!r}")
+    checks = []
+    for kind in SERVO_KINDS:
+        if kind in part:
+            v = part[kind]
+            if not _is_number(v) or not 0.0 <= v <= 1.0:
+                raise InputError(f"{where}: field '{f}.{kind}': expected a fraction in "
+                                 f"[0, 1], found {_type(v)} {v!r}")
+            checks.append((kind, float(v)))
+    nw = []
+    entries = part.get("not_worse", [])
+    if not isinstance(entries, list):
+        raise InputError(f"{where}: field '{f}.not_worse': expected [[{f}.not_worse]] "
+                         f"entries, found {_type(entries)}")
+    for i, e in enumerate(entries):
+        g = f"{f}.not_worse.{i}"
+        if not isinstance(e, dict) or set(e) != {"a", "b", "margin"}:
+            raise InputError(f"{where}: field '{g}': expected a, b and margin, found "
+                             f"{sorted(e) if isinstance(e, dict) else _type(e)}")
+        m = e["margin"]
+        if not _is_number(m) or not 0.0 <= m <= 1.0:
+            raise InputError(f"{where}: field '{g}.margin': expected a fraction in [0, 1], "
+                             f"found {m!r}")
+        nw.append(NotWorse(str(e["a"]), str(e["b"]), "success_rate", float(m)))
+    if not checks and not nw:
+        raise InputError(f"{where}: field '{f}': expected one of {', '.join(SERVO_KINDS)} "
+                         f"or [[{f}.not_worse]] entries, found none")
+    return ServoGate(tuple(checks), tuple(nw), None if laws is None else tuple(laws))
 
 
 def _key(k):
@@ -614,6 +693,63 @@ def _sweep_checks(path, config):
                f"over {r['n']} paired sequences")
         out.append(Check(**common, value=r["bound"], passed=r["passed"], message=msg,
                          computable=r["bound"] is not None))
+    if config.sweep.servo is not None:
+        out += _servo_checks(path, doc, config)
+    return out
+
+
+def _servo_checks(path, doc, config):
+    """The ``[sweep.servo]`` checks of a sampled sweep folder."""
+    from vsreplay.fileio import read_parquet
+    from vsreplay.sweeps.domainstats import counted
+    from vsreplay.sweeps.proportions import paired_difference_lower_bound
+
+    gate, stats = config.sweep.servo, doc.get("domain_statistics")
+    if not stats:
+        raise InputError(f"{config.path}: field 'sweep.servo': the sweep {path} has no "
+                         f"sampled servo trials (no 'samples' in its spec)")
+    laws = list(stats["laws"])
+    for law in [*(gate.laws or ()), *(x for nw in gate.not_worse for x in (nw.a, nw.b))]:
+        if law not in laws:
+            raise InputError(f"{config.path}: field 'sweep.servo': {law!r} is not a law of "
+                             f"the sweep {path} ({', '.join(laws)})")
+    name, out = str(doc.get("name", "?")), []
+    for law in gate.laws or laws:
+        s = stats["laws"][law]
+        for kind, limit in gate.checks:
+            op, outcome, stat = SERVO_KINDS[kind]
+            rate = s["success"] if outcome == "converged" else s["rates"][outcome]
+            value = rate[stat]
+            common = {"metric": f"{outcome}_rate", "kind": kind, "limit": limit,
+                      "threshold": limit, "unit": "fraction", "run": str(path),
+                      "tracker": law, "dataset": name}
+            if value is None:
+                out.append(Check(**common, value=None, passed=config.not_computable == "pass",
+                                 message=f"{law}: no counted trial", computable=False))
+                continue
+            passed = value <= limit if op == "<=" else value >= limit
+            what = {"rate": "rate", "low": "lower 95 % bound", "high": "upper 95 % bound"}
+            out.append(Check(**common, value=value, passed=passed, message=(
+                f"{law}: {outcome} {what[stat]} = {_num(value)} "
+                f"{_SHOWN[op][0 if passed else 1]} {_num(limit)} ({kind}; "
+                f"{rate['successes']} of {rate['n']} trials)")))
+    if gate.not_worse:
+        df = read_parquet(Path(path) / "domain_results.parquet", "the sweep's domain results")
+        for nw in gate.not_worse:
+            ca, cb = (counted(df[df["law"] == x]) for x in (nw.a, nw.b))
+            m = ca.merge(cb, on=["sequence", "sample"], suffixes=("_a", "_b"))
+            r = paired_difference_lower_bound((m["outcome_a"] == "converged").to_numpy(bool),
+                                              (m["outcome_b"] == "converged").to_numpy(bool))
+            passed = r["bound"] is not None and r["bound"] >= -nw.margin
+            out.append(Check(
+                metric="success_rate", kind="not_worse", limit=nw.margin, threshold=nw.margin,
+                unit="fraction", run=str(path), tracker=f"{nw.a} vs {nw.b}", dataset=name,
+                value=r["bound"], passed=passed, computable=r["bound"] is not None,
+                message=(f"{nw.a} not worse than {nw.b} on success rate by more than "
+                         f"{_num(nw.margin)}: lower 95 % bound of the difference "
+                         f"{_num(r['bound']) if r['bound'] is not None else 'none'} over "
+                         f"{r['n']} paired trials ({r['a_only']} only {nw.a}, {r['b_only']} "
+                         f"only {nw.b})")))
     return out
 
 

@@ -5,7 +5,8 @@ import math
 import numpy as np
 from scipy import stats as _st
 
-__all__ = ["clopper_pearson", "mcnemar_exact", "success_rate", "wilson"]
+__all__ = ["clopper_pearson", "mcnemar_exact", "paired_difference_lower_bound", "success_rate",
+           "wilson"]
 
 
 def _check(k, n, level):
@@ -108,3 +109,32 @@ def mcnemar_exact(a, b):
     m = a_only + b_only
     p = 1.0 if m == 0 else min(1.0, 2.0 * float(_st.binom.cdf(min(a_only, b_only), m, 0.5)))
     return {"n": int(a.size), "a_only": a_only, "b_only": b_only, "p": p}
+
+
+def paired_difference_lower_bound(a, b, level=0.95):
+    """One-sided lower bound of ``P(a) - P(b)`` from paired successes, conditional on the
+    discordant pairs: with ``m = a_only + b_only`` of ``n`` pairs, ``a_only`` is binomial in
+    ``m`` with probability ``π`` and ``P(a) - P(b) = (2π - 1) m / n``; the bound puts
+    ``π`` at its exact one-sided (Clopper-Pearson) lower bound at ``level``.
+
+    Parameters
+    ----------
+    a, b : array_like of bool, shape (N,)
+        Each law's success on trial i (the same initial pose for both).
+    level : float
+
+    Returns
+    -------
+    dict
+        ``n``, ``a_only``, ``b_only``, ``difference`` (``(a_only - b_only) / n``, a
+        fraction; None for ``n = 0``) and ``bound`` (None for ``n = 0``; 0 without
+        discordant pairs).
+    """
+    test = mcnemar_exact(a, b)
+    n, ka, kb = test["n"], test["a_only"], test["b_only"]
+    if n == 0:
+        return {"n": 0, "a_only": 0, "b_only": 0, "difference": None, "bound": None}
+    m = ka + kb
+    low = 0.0 if ka == 0 else float(_st.beta.ppf(1.0 - level, ka, m - ka + 1))
+    bound = 0.0 if m == 0 else (2.0 * low - 1.0) * m / n
+    return {"n": n, "a_only": ka, "b_only": kb, "difference": (ka - kb) / n, "bound": bound}
