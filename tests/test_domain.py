@@ -137,6 +137,10 @@ BASE = {"name": "d", "scenario": "tetrahedron-table2", "laws": ["ibvs"], "sample
     ({"sample": [{"path": "control.gain"}]}, "give exactly one distribution"),
     ({"sample": [{"quantity": "roll_deg", "path": "control.gain", "uniform": [0, 1]}]},
      "give exactly one of 'quantity' and 'path'"),
+    ({"servo": {"source": "truth", "sources": ["truth"]}}, "give 'source' or 'sources'"),
+    ({"servo": {"sources": ["truth", "truth"]}}, "'sources': expected distinct source names"),
+    ({"samples": None, "sample": None, "servo": {"sources": ["truth", "noise:gaussian"]}},
+     "'servo.sources' compares sources over sampled initial poses"),
     ({"samples": 600_000, "laws": ["ibvs", "pbvs"]},
      "1200000 servo trials (1 sequences x 600000 samples x 2 laws), more than the limit"),
 ])
@@ -313,7 +317,8 @@ def test_lost_and_step_cap(runners):
 
 
 def _table(law, outcomes, ratios=None):
-    return pd.DataFrame({"law": law, "sequence": "s", "sample": range(len(outcomes)),
+    return pd.DataFrame({"condition": law, "law": law, "sequence": "s",
+                         "sample": range(len(outcomes)),
                          "outcome": outcomes,
                          "path_length_ratio": ratios or [1.0] * len(outcomes),
                          "time_to_converge_s": 1.0, "x": np.arange(len(outcomes), dtype=float)})

@@ -51,7 +51,9 @@ def test_every_trial_is_a_row_with_its_draws_and_outcome(local):
     assert doc["counts"] == {"computed": 6}            # 2 laws x ceil(8 / 3) units
     df = pd.read_parquet(root / "local" / "domain_results.parquet")
     assert len(df) == 16 and sorted(set(df["law"])) == ["ibvs", "pbvs"]
-    assert list(df.columns[:4]) == ["sequence", "seed", "law", "sample"]
+    assert list(df.columns[:6]) == ["sequence", "seed", "condition", "law", "source",
+                                    "sample"]
+    assert (df["condition"] == df["law"]).all() and (df["source"] == "truth").all()
     for law in ("ibvs", "pbvs"):                       # the same poses for both laws
         g = df[df["law"] == law].sort_values("sample")
         assert list(g["sample"]) == list(range(8))
@@ -81,6 +83,27 @@ def test_a_rerun_reuses_every_unit_and_writes_the_same_bytes(local, tmp_path):
     assert doc["counts"] == {"reused": 6}
     assert (root / "local" / "domain_results.parquet").read_bytes() == before
     assert all(p is None for _, _, p in verify_sweep(spec, base, root / "local"))
+
+
+def test_laws_on_several_sources_are_conditions_on_the_same_poses(tmp_path):
+    path = _spec(tmp_path)
+    text = path.read_text().replace("samples = 8", "samples = 5").replace(
+        'servo = { set', 'servo = { sources = ["truth", "noise:gaussian"], set')
+    path.write_text(text)
+    spec, base = load_sweep_spec(path)
+    doc = run_sweep(spec, base, tmp_path / "out", workers=2)
+    df = pd.read_parquet(tmp_path / "out" / "domain_results.parquet")
+    conds = ["ibvs @ truth", "ibvs @ noise:gaussian", "pbvs @ truth", "pbvs @ noise:gaussian"]
+    assert list(doc["domain_statistics"]["laws"]) == conds
+    assert sorted(set(df["condition"])) == sorted(conds) and len(df) == 20
+    noisy = df[df["source"] == "noise:gaussian"]
+    exact = df[df["source"] == "truth"]
+    # the same initial poses under both sources; truth never moves a converged trial's
+    # final pose off by more than noise does (1 px noise: the error floor above 0)
+    assert noisy["sample:rotation_deg"].tolist() == exact["sample:rotation_deg"].tolist()
+    assert noisy["final_position_error_mm"].median() > exact["final_position_error_mm"].median()
+    pairs = {(p["a"], p["b"]) for p in doc["domain_statistics"]["pairs"]}
+    assert ("ibvs @ truth", "ibvs @ noise:gaussian") in pairs
 
 
 def test_a_dask_local_cluster_gives_the_same_bytes(local, tmp_path):
@@ -187,9 +210,9 @@ def test_the_gates_not_worse_between_laws_is_the_conditional_exact_bound(local):
     _, _, root, _ = local
     folder = root / "local"
     df = pd.read_parquet(folder / "domain_results.parquet")
-    ok = {law: df[df["law"] == law].set_index("sample")["outcome"] == "converged"
+    ok = {law: df[df["condition"] == law].set_index("sample")["outcome"] == "converged"
           for law in ("ibvs", "pbvs")}
-    valid = {law: ~df[df["law"] == law].set_index("sample")["outcome"].isin(
+    valid = {law: ~df[df["condition"] == law].set_index("sample")["outcome"].isin(
         ["unreachable", "starts_out_of_view"]) for law in ("ibvs", "pbvs")}
     both = valid["ibvs"] & valid["pbvs"]
     a, b = ok["ibvs"][both], ok["pbvs"][both]

@@ -137,7 +137,7 @@ def sweep_jobs_text(jobs):
 def _trials_per_law(job):
     out = {}
     for u in job.get("domain", []):
-        out[u["law"]] = out.get(u["law"], 0) + len(u["trials"])
+        out[u["condition"]] = out.get(u["condition"], 0) + len(u["trials"])
     return out
 
 

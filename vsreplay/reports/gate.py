@@ -736,7 +736,7 @@ def _servo_checks(path, doc, config):
     if gate.not_worse:
         df = read_parquet(Path(path) / "domain_results.parquet", "the sweep's domain results")
         for nw in gate.not_worse:
-            ca, cb = (counted(df[df["law"] == x]) for x in (nw.a, nw.b))
+            ca, cb = (counted(df[df["condition"] == x]) for x in (nw.a, nw.b))
             m = ca.merge(cb, on=["sequence", "sample"], suffixes=("_a", "_b"))
             r = paired_difference_lower_bound((m["outcome_a"] == "converged").to_numpy(bool),
                                               (m["outcome_b"] == "converged").to_numpy(bool))

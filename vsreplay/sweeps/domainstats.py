@@ -3,7 +3,9 @@
 A trial counts when its initial pose was a valid start (reachable, every feature in view:
 not one of :data:`~vsreplay.servo.domain.NOT_TRIALS`) and its unit ran (not "failed"). The
 success rate of a law is the fraction of its counted trials that converged, with an exact
-Clopper-Pearson interval. Laws are compared on the trials both could run (the same initial
+Clopper-Pearson interval. Each condition (a law, or a law on one of several sources: its
+results' ``condition`` column) is one of the ``laws`` here. Conditions are compared on
+the trials both could run (the same initial
 poses): McNemar's exact test on success, Wilcoxon's signed-rank test on the path-length
 ratio of the trials both converged on.
 """
@@ -70,7 +72,7 @@ def binned_rates(df, column, laws, level=0.95, bins=BINS):
     idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
     out = {}
     for law in laws:
-        m = (c["law"] == law).to_numpy()
+        m = (c["condition"] == law).to_numpy()
         ok = (c["outcome"] == "converged").to_numpy()
         out[law] = [success_rate(ok[m & (idx == b)], level) for b in range(len(edges) - 1)]
     return {"edges": edges, "laws": out}
@@ -83,7 +85,7 @@ def law_pair(df, a, b, level=0.95):
     from vsreplay.sweeps.stats import paired_comparison
 
     key = ["sequence", "sample"]
-    ca, cb = counted(df[df["law"] == a]), counted(df[df["law"] == b])
+    ca, cb = counted(df[df["condition"] == a]), counted(df[df["condition"] == b])
     m = ca.merge(cb, on=key, suffixes=("_a", "_b"))
     test = mcnemar_exact((m["outcome_a"] == "converged").to_numpy(bool),
                          (m["outcome_b"] == "converged").to_numpy(bool))
@@ -114,10 +116,12 @@ def domain_statistics(df, spec, level=0.95):
         ``bins`` (:func:`binned_rates` per binned column) and ``pairs`` (:func:`law_pair`
         for every pair of laws, in the spec's order).
     """
-    laws = [law for law in spec.laws if (df["law"] == law).any()]
+    from vsreplay.sweeps.spec import conditions
+
+    laws = [c for c, _, _ in conditions(spec) if (df["condition"] == c).any()]
     columns = [c for c in (*OFFSETS, *(c for c in df.columns if c.startswith("sample:")))
                if c in df.columns and df[c].dtype.kind in "fiu"]
     return {"level": level, "outcomes": list(OUTCOMES),
-            "laws": {law: law_summary(df[df["law"] == law], level) for law in laws},
+            "laws": {law: law_summary(df[df["condition"] == law], level) for law in laws},
             "bins": {c: binned_rates(df, c, laws, level) for c in columns},
             "pairs": [law_pair(df, a, b, level) for a, b in itertools.combinations(laws, 2)]}

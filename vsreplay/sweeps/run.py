@@ -30,7 +30,7 @@ from vsreplay.errors import InputError
 from vsreplay.outputs import atomic_file, check_destination, json_text, write_file_atomic
 from vsreplay.sweeps import units
 from vsreplay.sweeps.sampling import draw, initial_pose, pose_offsets, trial_draws
-from vsreplay.sweeps.spec import combinations, sequence_spec
+from vsreplay.sweeps.spec import combinations, conditions, sequence_spec
 
 MARKER = ".vsreplay-sweep"
 SCHEDULER_TIMEOUT_S = 10
@@ -70,9 +70,9 @@ def plan_sweep(spec, base_dir, allow_outside=False):
         files = _file_inputs(synth, path, allow_outside)
         rkey = units.render_key({"spec": data, "files": files} if files else data, info)
         servo, domain = [], []
-        for law in spec.laws:
-            sdata = servo_spec_data(spec, path, values, seed, law, tfile)
-            sspec = parse_servo_spec(sdata, f"sweep '{spec.name}', law {law}")
+        for label, law, source in conditions(spec):
+            sdata = servo_spec_data(spec, path, values, seed, law, tfile, source)
+            sspec = parse_servo_spec(sdata, f"sweep '{spec.name}', {label}")
             # a law that does not fit, a robot out of reach
             scene = prepare(sspec, path.parent)[0]
             # the key holds what the servo spec only names: the sequence's scenario content
@@ -84,7 +84,7 @@ def plan_sweep(spec, base_dir, allow_outside=False):
                 servo.append({"law": law, "spec": sspec.resolved(),
                               "key": units.unit_key("servo", inputs, info)})
             else:
-                domain += _domain_units(spec, law, sspec, scene, draws, inputs, info)
+                domain += _domain_units(spec, label, sspec, scene, draws, inputs, info)
         jobs.append({"spec": data, "base_dir": str(path.parent), "render_key": rkey,
                      "score_keys": {t: units.score_key(rkey, trackers[t]["key"],
                                                        spec.fail_px, info)
@@ -102,8 +102,9 @@ def plan_sweep(spec, base_dir, allow_outside=False):
     return jobs
 
 
-def _domain_units(spec, law, sspec, scene, draws, inputs, info):
-    """The domain units of one law on one combination: its trials from the sampled initial
+def _domain_units(spec, condition, sspec, scene, draws, inputs, info):
+    """The domain units of one condition (a law on a source) on one combination: its trials
+    from the sampled initial
     poses, ``trials_per_unit`` a unit (each trial: its index, initial pose as ``t_m`` and
     ``thetau_deg``, sampled fields and recorded draws)."""
     from vsreplay.geometry import se3
@@ -124,7 +125,8 @@ def _domain_units(spec, law, sspec, scene, draws, inputs, info):
         part = trials[start:start + n]
         key = units.unit_key("domain", {**inputs, "trials": [
             {k: t[k] for k in ("sample", "initial", "set")} for t in part]}, info)
-        out.append({"law": law, "spec": sspec.resolved(), "key": key, "trials": part})
+        out.append({"condition": condition, "law": sspec.law, "source": sspec.source,
+                    "spec": sspec.resolved(), "key": key, "trials": part})
     return out
 
 
@@ -425,10 +427,11 @@ def domain_frame(trials):
     df = pd.DataFrame(trials)
     df = df.drop(columns=[c for c in ("status", "unit_message", "seconds", "unit",
                                       "domain_unit") if c in df.columns])
-    first = ["sequence", "seed", "law", "sample"]
+    first = ["sequence", "seed", "condition", "law", "source", "sample"]
     first += [c for c in df.columns if c.startswith(("axis:", "sample:", "initial_"))]
     df = df[first + [c for c in df.columns if c not in first]]
-    return df.sort_values(["sequence", "law", "sample"], kind="stable").reset_index(drop=True)
+    return df.sort_values(["sequence", "condition", "sample"], kind="stable").reset_index(
+        drop=True)
 
 
 def _domain_unit_rows(trials):
@@ -438,7 +441,7 @@ def _domain_unit_rows(trials):
         if r["domain_unit"] in seen:
             continue
         seen.add(r["domain_unit"])
-        out.append({"unit": "domain", "sequence": r["sequence"], "law": r["law"],
+        out.append({"unit": "domain", "sequence": r["sequence"], "law": r["condition"],
                     "tracker": None, "status": r["status"], "message": r["unit_message"],
                     "seconds": r["seconds"], "key": r["domain_unit"]})
     return out

@@ -119,11 +119,27 @@ class Axis(_Model):
 
 class ServoPart(_Model):
     """The servo trials of a sweep: every law of ``laws`` on every sequence, from the
-    scenario's trajectory's first pose to its desired one."""
+    scenario's trajectory's first pose to its desired one; a sampled sweep may run every law
+    on several ``sources`` (each law and source a condition: "ibvs @ noise:cervera")."""
 
     source: str = "truth"
+    sources: tuple[str, ...] | None = None
     robot: str = "free"
     set: tuple[str, ...] = ()
+
+    @model_validator(mode="after")
+    def _one_source_field(self):
+        if self.sources is not None:
+            if "source" in self.model_fields_set:
+                raise ValueError("give 'source' or 'sources', not both")
+            if not self.sources or len(set(self.sources)) != len(self.sources):
+                raise ValueError(f"'sources': expected distinct source names, got "
+                                 f"{list(self.sources)}")
+        return self
+
+    def all_sources(self):
+        """The sources the trials run on, in order."""
+        return self.sources or (self.source,)
 
 
 class SweepSpec(_Model):
@@ -166,6 +182,9 @@ class SweepSpec(_Model):
                              "together")
         if self.samples is not None and not self.laws:
             raise ValueError("'samples' draws initial poses of servo trials: give 'laws'")
+        if self.samples is None and self.servo.sources is not None:
+            raise ValueError("'servo.sources' compares sources over sampled initial poses: "
+                             "give 'samples' (or one 'servo.source')")
         check_samples(self.sample)
         if self.samples is not None and "trackers" not in self.model_fields_set:
             object.__setattr__(self, "trackers", ())  # a sampled sweep renders nothing
@@ -181,6 +200,14 @@ class SweepSpec(_Model):
             for k in ("samples", "sample_seed", "sample", "trials_per_unit"):
                 del data[k]
         return data
+
+
+def conditions(spec):
+    """The sampled sweep's conditions in order: ``(label, law, source)``, the label the law
+    alone with one source, else "LAW @ SOURCE"."""
+    sources = spec.servo.all_sources()
+    return [(law if len(sources) == 1 else f"{law} @ {src}", law, src)
+            for law in spec.laws for src in sources]
 
 
 def trackers_file(spec, base_dir):
@@ -304,16 +331,18 @@ def toml_value(value):
     return json.dumps(value)
 
 
-def servo_spec_data(spec, scenario_path, values, seed, law, tracker_file=None):
-    """The servo spec (as data) of one combination's trial of ``law`` (a rendered source's
-    ``trax:`` tracker defined in ``tracker_file``, an absolute path)."""
+def servo_spec_data(spec, scenario_path, values, seed, law, tracker_file=None, source=None):
+    """The servo spec (as data) of one combination's trial of ``law`` on ``source``
+    (default the sweep's one source; a rendered source's ``trax:`` tracker defined in
+    ``tracker_file``, an absolute path)."""
     from vsreplay.synth.spec import apply_overrides, parse_override
 
+    source = spec.servo.source if source is None else source
     data = {"name": f"{spec.name}-{law}", "scenario": str(scenario_path),
             "scenario_set": [*spec.set, *(f"{k}={toml_value(v)}" for k, v in values.items()),
                              f"seed={int(seed)}"],
-            "law": law, "source": spec.servo.source, "robot": spec.servo.robot,
+            "law": law, "source": source, "robot": spec.servo.robot,
             "seed": int(seed)}
-    if tracker_file is not None and spec.servo.source.startswith("rendered"):
+    if tracker_file is not None and source.startswith("rendered"):
         data["trackers_file"] = str(tracker_file)
     return apply_overrides(data, [parse_override(o) for o in spec.servo.set])

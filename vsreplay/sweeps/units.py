@@ -348,7 +348,7 @@ def _domain(job, unit, root):
     with AtomicDir(path, replace=lambda p: True, what="domain unit") as out:
         df.to_parquet(out.tmp / "trials.parquet", index=False)
         (out.tmp / "unit.json").write_text(json.dumps(
-            {"kind": "domain-unit", "key": unit["key"], "law": unit["law"],
+            {"kind": "domain-unit", "key": unit["key"], "condition": unit["condition"],
              "spec": unit["spec"], "trials": unit["trials"]}, sort_keys=True, indent=1))
         out.commit()
     record_digest(path)
@@ -360,7 +360,8 @@ def _domain(job, unit, root):
 def _domain_rows(job, unit, status, df=None, message="", seconds=0.0):
     """One result row per trial of a domain unit (failed: every trial, its message)."""
     head = {"unit": "trial", "sequence": job["render_key"], "seed": job["seed"],
-            "law": unit["law"], "domain_unit": unit["key"],
+            "condition": unit["condition"], "law": unit["law"], "source": unit["source"],
+            "domain_unit": unit["key"],
             **{f"axis:{k}": v for k, v in job["labels"].items()}, "status": status,
             "unit_message": message, "seconds": seconds}
     if df is None:
