@@ -238,3 +238,39 @@ def test_bad_servo_gates_are_refused(local, servo, message):
     _, _, root, _ = local
     with pytest.raises(InputError, match=message.replace("(", r"\(").replace("[", r"\[")):
         _gate(root / "local", servo)
+
+
+# --------------------------------------------------------------------------- the report
+
+
+def test_the_report_shows_each_conditions_rate_and_a_map_of_every_trial(local, tmp_path):
+    import re
+
+    from vsreplay.reports.html import write_report
+
+    _, _, root, doc = local
+    out = tmp_path / "report.html"
+    write_report([root / "local"], out)
+    html = out.read_text()
+    assert "Convergence domain: 8 sampled initial poses per condition" in html
+    for law in ("ibvs", "pbvs"):
+        s = doc["domain_statistics"]["laws"][law]["success"]
+        cell = f"{100 * s['rate']:.0f} % [{100 * s['low']:.0f}, {100 * s['high']:.0f}]"
+        assert re.search(rf">{law}</td>\s*<td>8</td><td>{s['n']}</td><td>{re.escape(cell)}",
+                         html), (law, cell)
+    assert html.count('class="fig"') == 2                      # the map; rates and outcomes
+    assert "tracker</th><th>sequences" not in html              # no tracker was scored
+    df = pd.read_parquet(root / "local" / "domain_results.parquet")
+    df["initial_rotation_deg"] = "many"
+    bad = tmp_path / "bad"
+    import shutil
+
+    shutil.copytree(root / "local", bad)
+    df.to_parquet(bad / "domain_results.parquet", index=False)
+    proc = subprocess.run([sys.executable, "-m", "vsreplay.cli", "report", str(bad), "--out",
+                           str(tmp_path / "bad.html")], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2
+    assert "domain_results.parquet: column 'initial_rotation_deg': expected numbers, found " \
+        in proc.stderr
+    assert not (tmp_path / "bad.html").exists()

@@ -273,9 +273,9 @@ def _now():
 
 
 def _sweep_section(path, i):
-    from vsreplay.sweeps.run import read_sweep
+    from vsreplay.sweeps.run import read_domain, read_sweep
 
-    return sweep_context(read_sweep(path)[0], prefix=f"sw{i}")
+    return sweep_context(read_sweep(path)[0], prefix=f"sw{i}", domain=read_domain(path))
 
 
 def _servo_section(paths, report_dir=None, progress=None):

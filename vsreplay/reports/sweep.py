@@ -81,8 +81,11 @@ def _heatmap_figure(heat, colors, prefix):
     return inline_svg(fig, prefix)
 
 
-def sweep_context(doc, prefix="sw"):
-    """Template variables of one sweep's section from its ``sweep.json`` content."""
+def sweep_context(doc, prefix="sw", domain=None):
+    """Template variables of one sweep's section from its ``sweep.json`` content (and a
+    sampled sweep's ``domain_results.parquet``, ``domain``)."""
+    from vsreplay.reports.domain import domain_context
+
     st = doc.get("statistics") or {}
     trackers = list(doc.get("spec", {}).get("trackers", []))
     colors = _colors(trackers)
@@ -118,6 +121,7 @@ def sweep_context(doc, prefix="sw"):
         "heatmap_svg": _heatmap_figure(st.get("heatmap"), colors, f"{prefix}h"),
         "paired": paired, "failures": doc.get("failures", []),
         "method": st.get("method", ""), "servo": _servo_rows(doc),
+        "domain": domain_context(doc, domain, f"{prefix}d"),
     }
 
 

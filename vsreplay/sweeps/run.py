@@ -531,3 +531,29 @@ def _check_results(res, where):
         if col in res.columns and res[col].dtype.kind not in "biuf":
             raise InputError(f"{where}: column {col!r}: expected numbers, found "
                              f"{res[col].dtype}")
+
+
+#: Columns a domain results table must have (and be numbers, the last two).
+DOMAIN_COLUMNS = ("sequence", "condition", "sample", "outcome", "initial_rotation_deg",
+                  "initial_distance_m")
+
+
+def read_domain(path):
+    """A sampled sweep's ``domain_results.parquet`` (None when the sweep has none);
+    InputError naming the file for a table without its key columns or with other than
+    numbers in the initial pose's columns."""
+    from vsreplay.fileio import read_parquet
+
+    where = Path(path) / "domain_results.parquet"
+    if not where.exists():
+        return None
+    df = read_parquet(where, "the sweep's domain results")
+    for col in DOMAIN_COLUMNS:
+        if col not in df.columns:
+            raise InputError(f"{where}: column {col!r} missing; found "
+                             f"{', '.join(map(str, df.columns))[:200]}")
+    for col in DOMAIN_COLUMNS[-2:]:
+        if df[col].dtype.kind not in "biuf":
+            raise InputError(f"{where}: column {col!r}: expected numbers, found "
+                             f"{df[col].dtype}")
+    return df
