@@ -1198,13 +1198,14 @@ def test_run_json_of_a_scored_dataset(small_book, tmp_path):
 #     decompose_homography): the points only veto solutions behind a camera, and the
 #     normal hint alone picks the physical one (with and without the points, the same
 #     rotation for each of 40 000 random desired/current pose pairs, tilted planes too)
-# evaluation.frame_table
-#   mutmut_16 to _25: release_pages again (memory only)
-#   mutmut_66, _67 (!= "XXskipXX"): a skipped frame's contour is NaN, so it takes the
+# evaluation.frame_table (numbered as in the run of replay/evaluation.py,
+# docs/mutation-testing.md)
+#   mutmut_18 to _27: release_pages again (memory only)
+#   mutmut_68, _69 (!= "XXskipXX"): a skipped frame's contour is NaN, so it takes the
 #     no-contour branch anyway
-#   mutmut_77, _84 (contour error with 0 or 1 visible samples): no segment has two
+#   mutmut_79, _88 (contour error with 0 or 1 visible samples): no segment has two
 #     visible ends, and contour_to_curve_error returns NaN before using the points
-#   mutmut_114 homography_to_truth(..., None): its third argument is not used
+#   mutmut_122 homography_to_truth(..., None): its third argument is not used
 # evaluation._feature_errors mutmut_24 thetau None: pandas stores it as NaN (float column)
 # evaluation._col mutmut_3, stage_timing mutmut_13 (to_numpy(dtype=None)): the columns are
 #   float64 already (frame_table writes floats, NaN where none)
