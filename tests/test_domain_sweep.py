@@ -153,7 +153,7 @@ def test_the_cli_says_each_laws_rate_and_a_sampled_field_reaches_the_trials(tmp_
                            str(tmp_path / "out"), "--workers", "1"], capture_output=True,
                           text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    assert "2 domain units (4 servo trials)" in proc.stdout
+    assert "2 domain units (4 servo trials, about 0.0 min)" in proc.stdout
     df = pd.read_parquet(tmp_path / "out" / "domain_results.parquet")
     n = int((df["outcome"] == "converged").sum())
     assert f"  ibvs: {n} of " in proc.stdout and "Clopper-Pearson" in proc.stdout

@@ -3,6 +3,8 @@ names the file, field or frame, no traceback, and nothing in the arena changed."
 
 import json
 import shutil
+import subprocess
+import sys
 
 import cv2
 import numpy as np
@@ -196,3 +198,15 @@ def test_every_option_has_help():
                 for sub in a.choices.values():
                     walk(sub)
     walk(_parser())
+
+
+def test_a_reader_that_leaves_early_gets_no_traceback(tmp_path):
+    # `vsreplay sweep SPEC --dry-run | head -1`: the pipe closes under the listing
+    proc = subprocess.run(f"{sys.executable} -m vsreplay.cli sweep "
+                          f"datasets/sweeps/occlusion-clutter.toml --out {tmp_path / 'o'} "
+                          f"--dry-run | head -c 10; exit ${{PIPESTATUS[0]}}",
+                          shell=True, executable="/bin/bash", capture_output=True, text=True,
+                          timeout=120)
+    assert proc.stdout == "sweep occl"
+    assert proc.stderr == "" and proc.returncode == 141
+    assert not (tmp_path / "o").exists()

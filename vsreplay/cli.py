@@ -6,6 +6,7 @@ Exit status: 0 success, 1 a failed gate (or a sweep unit whose files changed, un
 
 import contextlib
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -153,7 +154,8 @@ def cmd_sweep(args):
         if args.scheduler:
             _print_workers(args.scheduler, jobs, out)
         return
-    with _bars(args.quiet, leave=True)(f"sweep {spec.name}", len(jobs), "sequence") as bar:
+    what = "unit" if any(j["domain"] for j in jobs) else "sequence"
+    with _bars(args.quiet, leave=True)(f"sweep {spec.name}", len(jobs), what) as bar:
         doc = run_sweep(spec, base, out, workers=args.workers, scheduler=args.scheduler,
                         progress=lambda rows: bar.update(1), inputs=[args.spec],
                         allow_outside=args.allow_outside_files)
@@ -295,6 +297,9 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("vsreplay: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader left (| head): no traceback, the shell's status
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except BaseException as e:
         if interrupted():  # what the interruption broke on its way out
             print("vsreplay: interrupted", file=sys.stderr)

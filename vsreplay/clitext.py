@@ -117,7 +117,8 @@ def sweep_plan_text(name, plan):
     return (f"sweep {name}: {plan['sequences']} sequences ({plan['frames']} frames), "
             f"{plan['render_units']} render, {plan['score_units']} score and "
             f"{plan['servo_units']} servo units"
-            + (f", {plan['domain_units']} domain units ({plan['trials']} servo trials)"
+            + (f", {plan['domain_units']} domain units ({plan['trials']} servo trials, "
+               f"about {plan.get('estimated_servo_s', 0) / 60:.1f} min)"
                if plan.get("domain_units") else "") + "; estimated "
             f"{plan['estimated_render_s'] / 60:.1f} min of rendering and "
             f"{plan['estimated_track_s'] / 60:.1f} min of tracking (one core's time; divide "
@@ -125,13 +126,23 @@ def sweep_plan_text(name, plan):
 
 
 def sweep_jobs_text(jobs):
-    """One line per sequence of a dry run: render key, seed, labels, what runs on it."""
-    return "\n".join(
-        f"  {j['render_key']}  seed {j['seed']}  "
-        f"{', '.join(f'{k}={v}' for k, v in j['labels'].items())}  -> "
-        f"{', '.join([*j['trackers'], *(s['law'] for s in j['servo'])])}"
-        + "".join(f", {n} trials of {law}" for law, n in _trials_per_law(j).items())
-        for j in jobs)
+    """One line per sequence of a dry run: render key, seed, labels, what runs on it (a
+    sampled sweep's units, jobs of their own, counted on their sequence's line)."""
+    lines, seen = [], {}
+    for j in jobs:
+        seen.setdefault(j["render_key"], []).append(j)
+    for key, group in seen.items():
+        j = group[0]
+        trials = {}
+        for g in group:
+            for law, n in _trials_per_law(g).items():
+                trials[law] = trials.get(law, 0) + n
+        what = [*j["trackers"], *(s["law"] for s in j["servo"]),
+                *(f"{n} trials of {law}" for law, n in trials.items())]
+        lines.append(f"  {key}  seed {j['seed']}  "
+                     f"{', '.join(f'{k}={v}' for k, v in j['labels'].items())}  -> "
+                     f"{', '.join(what)}")
+    return "\n".join(lines)
 
 
 def _trials_per_law(job):

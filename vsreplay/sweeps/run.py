@@ -41,6 +41,9 @@ SCHEDULER_TIMEOUT_S = 10
 RENDER_MS_FIXED = 60.0
 RENDER_MS_PER_MPIX = 600.0
 TRACK_MS = {"seed": 3.0, "ecc": 15.0, "klt": 4.0, "orb": 12.0, "sift": 40.0}
+#: One sampled servo trial's cost by its source's kind, s of one core (a few hundred steps
+#: of the twin; a rendered step renders and tracks a frame).
+TRIAL_S = {"truth": 0.1, "noise": 0.2, "replay": 0.2, "rendered": 60.0}
 
 
 def spec_hash(spec):
@@ -85,21 +88,23 @@ def plan_sweep(spec, base_dir, allow_outside=False):
                               "key": units.unit_key("servo", inputs, info)})
             else:
                 domain += _domain_units(spec, label, sspec, scene, draws, inputs, info)
-        jobs.append({"spec": data, "base_dir": str(path.parent), "render_key": rkey,
-                     "score_keys": {t: units.score_key(rkey, trackers[t]["key"],
-                                                       spec.fail_px, info)
-                                    for t in spec.trackers},
-                     "trackers": list(spec.trackers), "tracker_plan": trackers,
-                     "labels": labels, "seed": int(seed),
-                     "fail_px": spec.fail_px, "frames": synth.frames, "servo": servo,
-                     "domain": domain,
-                     "allow_outside": bool(allow_outside), "versions": info,
-                     "pixels": synth.camera.width * synth.camera.height})
-    keys = [j["render_key"] for j in jobs]
-    if len(set(keys)) != len(keys):
-        raise InputError(f"sweep '{spec.name}': two combinations give the same sequence (an "
-                         f"axis whose values do not change the spec?)")
-    return jobs
+        job = {"spec": data, "base_dir": str(path.parent), "render_key": rkey,
+               "score_keys": {t: units.score_key(rkey, trackers[t]["key"], spec.fail_px, info)
+                              for t in spec.trackers},
+               "trackers": list(spec.trackers), "tracker_plan": trackers,
+               "labels": labels, "seed": int(seed),
+               "fail_px": spec.fail_px, "frames": synth.frames, "servo": servo,
+               "domain": [], "job_key": rkey,
+               "allow_outside": bool(allow_outside), "versions": info,
+               "pixels": synth.camera.width * synth.camera.height}
+        if rkey in {j["render_key"] for j in jobs}:
+            raise InputError(f"sweep '{spec.name}': two combinations give the same sequence "
+                             f"(an axis whose values do not change the spec?)")
+        jobs.append(job)
+        # a sampled sweep's units are jobs of their own: the workers share them out
+        jobs += [{**job, "servo": [], "trackers": [], "score_keys": {}, "frames": 0,
+                  "domain": [u], "job_key": u["key"]} for u in domain]
+    return [j for j in jobs if j["trackers"] or j["servo"] or j["domain"]]
 
 
 def _domain_units(spec, condition, sspec, scene, draws, inputs, info):
@@ -162,13 +167,15 @@ def estimate(jobs):
                    for j in rendered) / 1e3
     track_s = sum(j["frames"] * TRACK_MS.get(t, 10.0) for j in jobs
                   for t in j["trackers"]) / 1e3
-    return {"sequences": len(jobs), "render_units": len(jobs) if jobs[0]["trackers"] else 0,
+    return {"sequences": len({j["render_key"] for j in jobs}), "render_units": len(rendered),
             "score_units": sum(len(j["trackers"]) for j in jobs),
             "servo_units": sum(len(j["servo"]) for j in jobs),
             "domain_units": sum(len(j.get("domain", [])) for j in jobs),
             "trials": sum(len(u["trials"]) for j in jobs for u in j.get("domain", [])),
             "frames": frames,
-            "estimated_render_s": render_s, "estimated_track_s": track_s}
+            "estimated_render_s": render_s, "estimated_track_s": track_s,
+            "estimated_servo_s": sum(len(u["trials"]) * TRIAL_S.get(
+                u["source"].split(":")[0], 1.0) for j in jobs for u in j.get("domain", []))}
 
 
 def check_sweep_destination(out_dir, spec, inputs=()):
@@ -322,7 +329,7 @@ def _dask(jobs, root, client, done):
 
     _check_workers(client, jobs, root)
     futs = {client.submit(units.run_sequence, j, str(root), pure=False, retries=1,
-                          key=f"vsreplay-sequence-{j['render_key']}"): j for j in jobs}
+                          key=f"vsreplay-job-{j['job_key']}"): j for j in jobs}
     # (the loop of this client: as_completed looks for a default client otherwise, and a
     # client of the command line is not the default one)
     for fut in as_completed(list(futs), loop=client.loop):
