@@ -349,3 +349,13 @@ def test_binned_rates_and_paired_laws_by_hand():
     # discordant: a only on samples 1 and 3, b only on sample 4
     assert (pair["a_only"], pair["b_only"]) == (2, 1)
     assert pair["p"] == pytest.approx(1.0, abs=1e-12)   # 2 * P(X <= 1 | 3, 1/2) = 1
+
+
+def test_a_tracker_lost_in_the_rendered_loop_is_a_lost_trial(runners):
+    # the closed loop through the renderer with a plug-in tracker that raises after its
+    # init (tests/test_rendered_servo.py): the trial's outcome is "lost" at its first step
+    r = runners("book-hybrid-rendered", "source='rendered:test_rendered_servo:_Breaks'",
+                "control.max_steps=6")
+    row = _trial(r, {"roll_deg": (5.0, None)})
+    assert (row["outcome"], row["stop_reason"], row["steps"]) == ("lost", "lost", 1)
+    assert row["steps_lost"] == 1

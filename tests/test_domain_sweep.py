@@ -274,3 +274,17 @@ def test_the_report_shows_each_conditions_rate_and_a_map_of_every_trial(local, t
     assert "domain_results.parquet: column 'initial_rotation_deg': expected numbers, found " \
         in proc.stderr
     assert not (tmp_path / "bad.html").exists()
+
+
+def test_the_claims_tables_are_the_sweeps_numbers(local, tmp_path):
+    _, _, root, doc = local
+    proc = subprocess.run([sys.executable, "scripts/domain_tables.py", str(root / "local"),
+                           "--out", str(tmp_path)], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    md = (tmp_path / "domain-claims.md").read_text()
+    s = doc["domain_statistics"]["laws"]["pbvs"]["success"]
+    cell = f"{100 * s['rate']:.1f} [{100 * s['low']:.1f}, {100 * s['high']:.1f}]"
+    assert f"| pbvs | {s['n']} | " in md and cell in md
+    data = json.loads((tmp_path / "domain-claims.json").read_text())
+    assert data["machine"]["commit"] and len(data["sections"]) == 2
