@@ -290,7 +290,9 @@ def test_a_rank_deficient_interaction_matrix_is_a_singularity():
 
 
 def test_a_stall_is_a_local_minimum_recognised_by_its_rule(runners):
-    r = runners("table1-ibvs", "control.gain=0.004", "control.stall_time_s=2.0")
+    # a gain so low (0.001/s) that the camera creeps below the stall speeds (1 mm/s, 0.1
+    # deg/s) and the error falls by 0.2 % in 2 s: the rule's case, built on purpose
+    r = runners("table1-ibvs", "control.gain=0.001", "control.stall_time_s=2.0")
     T = initial_pose(r.scene.desired_cam2world, r.scene.target_centroid,
                      {"roll_deg": (30.0, None)})
     from vsreplay.servo.runs import run_loop
@@ -359,3 +361,27 @@ def test_a_tracker_lost_in_the_rendered_loop_is_a_lost_trial(runners):
     row = _trial(r, {"roll_deg": (5.0, None)})
     assert (row["outcome"], row["stop_reason"], row["steps"]) == ("lost", "lost", 1)
     assert row["steps_lost"] == 1
+
+
+def test_an_error_that_stops_falling_while_the_camera_moves_is_no_local_minimum(runners):
+    # trial 12 of datasets/sweeps/domain-table2-arm.toml (its initial pose as the domain
+    # unit records it): IBVS on the 6R arm near its elbow's stretched singularity; over
+    # 2 s the image error does not fall by 1 % while the camera moves at more than 100
+    # mm/s: a transient, not a stall (the rule asks both)
+    from vsreplay.servo.runs import run_loop
+    from vsreplay.servo.spec import pose_matrix
+    from vsreplay.servo.twin import TruthSource
+    from vsreplay.synth.spec import Pose
+
+    r = runners("table2-ibvs", 'robot="arm"', "control.stall_time_s=2.0")
+    T = pose_matrix(Pose(t_m=(-0.060871163252444675, -0.20623956930243484,
+                              -0.7622094117013676),
+                         thetau_deg=(-17.472151458242344, -32.259590517458086,
+                                     -109.06332302513732)))
+    q0 = r.robot.inverse_kinematics(T, q0=r.q_desired)
+    res = run_loop(r.scene, r.law, TruthSource(r.scene), r.cfg, q0, r.robot)
+    en, w = res.error_norm, r.cfg.stall_steps
+    k = next(k for k in range(w, len(en)) if en[k] >= 0.99 * en[k - w])   # the error stalls
+    assert np.linalg.norm(res.screw[k - w:k, :3], axis=1).max() > 0.1     # m/s: it moves
+    assert res.stop_reason != "local_minimum"
+    assert r.run(T, 12)["outcome"] == outcome_of(res.stop_reason)

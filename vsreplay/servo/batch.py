@@ -156,6 +156,7 @@ class _Trials:
         self.oov_step, self.oov_feature = np.full(B, -1), np.full(B, -1)
         self.oov_side = np.full(B, "", dtype=object)
         self.en = np.zeros(B)
+        self.slow = np.zeros(B, int)  # applied screws in a row slower than the stall speeds
         self.norms = np.full((cfg.max_steps + 1, B), np.nan)  # ‖e‖ per step (stall rule)
         self.final = np.zeros((B, 4, 4))
         self.centre = np.full((B, 3), np.nan)
@@ -181,7 +182,8 @@ def _stop_reasons(t, idx, k, en, margin, manip, cfg):
         stop[(stop == "") & (manip < cfg.min_manipulability)] = "singularity"
     w = cfg.stall_steps
     if w and k >= w:
-        stalled = (en >= cfg.tolerance) & (en >= (1.0 - cfg.stall_decrease) * t.norms[k - w, idx])
+        stalled = (en >= cfg.tolerance) & (t.slow[idx] >= w) & (
+            en >= (1.0 - cfg.stall_decrease) * t.norms[k - w, idx])
         stop[(stop == "") & stalled] = "local_minimum"
     if k == cfg.max_steps:
         stop[stop == ""] = "step_cap"
@@ -303,7 +305,10 @@ def _move(t, state, ig, V, J, g, robot, chain, cfg):
         state[ig[moved]] = q_next[moved]
         applied = np.einsum("bij,bj->bi", Jg[moved], dq[moved])
     m = ig[moved]
-    t.peak_v[m] = np.maximum(t.peak_v[m], np.linalg.norm(applied[:, :3], axis=1))
-    t.peak_w[m] = np.maximum(t.peak_w[m], np.linalg.norm(applied[:, 3:], axis=1))
+    lin, ang = np.linalg.norm(applied[:, :3], axis=1), np.linalg.norm(applied[:, 3:], axis=1)
+    t.peak_v[m] = np.maximum(t.peak_v[m], lin)
+    t.peak_w[m] = np.maximum(t.peak_w[m], ang)
+    slow = (lin < cfg.stall_speed_m_s) & (ang < cfg.stall_speed_rad_s)
+    t.slow[m] = np.where(slow, t.slow[m] + 1, 0)
     t.steps[m] += 1
     return moved

@@ -77,11 +77,12 @@ def make_source(spec, scene, synth=None, synth_dir=None, base_dir=None):
 
 def config_from_spec(spec):
     """The loop's :class:`~vsreplay.servo.twin.ServoConfig` of a servo spec: its
-    ``control`` table field by field (the one conversion: the angular speed cap in rad/s).
+    ``control`` table field by field (the conversions: the angular speeds in rad/s).
     """
     fields = spec.control.model_dump()
     deg_s = fields.pop("max_angular_speed_deg_s")
     fields["max_angular_speed_rad_s"] = None if deg_s is None else float(np.deg2rad(deg_s))
+    fields["stall_speed_rad_s"] = float(np.deg2rad(fields.pop("stall_speed_deg_s")))
     if fields["adaptive_gain"] is not None:
         fields["adaptive_gain"] = tuple(fields["adaptive_gain"])
     return twin.ServoConfig(**fields)

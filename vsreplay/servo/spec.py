@@ -42,6 +42,8 @@ class Control(_Model):
     on_lost: Literal["stop", "hold"] = "stop"
     stall_time_s: Positive | None = None
     stall_decrease: Annotated[float, Field(gt=0.0, lt=1.0, allow_inf_nan=False)] = 0.01
+    stall_speed_m_s: Positive = 1e-3
+    stall_speed_deg_s: Positive = 0.1
 
 
 class Noise(_Model):

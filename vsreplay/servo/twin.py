@@ -69,11 +69,15 @@ class ServoConfig:
         When the source measures nothing (a tracker lost): stop with "lost", or hold still
         (zero screw) and wait for the features to come back, until the step cap.
     stall_time_s : float or None
-        A local minimum: the run stops ("local_minimum") when ``‖e‖``, above
-        ``tolerance``, has fallen by less than the fraction ``stall_decrease`` over the
-        last ``stall_time_s`` (rounded up to whole steps); None: never.
+        A local minimum: the run stops ("local_minimum") when, over the last
+        ``stall_time_s`` (rounded up to whole steps), ``‖e‖`` (above ``tolerance``) has
+        fallen by less than the fraction ``stall_decrease`` and every applied screw was
+        slower than ``stall_speed_m_s`` and ``stall_speed_rad_s``: the camera stands still
+        away from the goal. None: never.
     stall_decrease : float
         See ``stall_time_s`` (a fraction, 0.01: 1 %).
+    stall_speed_m_s, stall_speed_rad_s : float
+        See ``stall_time_s`` (m/s and rad/s of the applied screw).
     """
 
     gain: float = 0.5
@@ -93,6 +97,8 @@ class ServoConfig:
     on_lost: str = "stop"
     stall_time_s: float | None = None
     stall_decrease: float = 0.01
+    stall_speed_m_s: float = 1e-3
+    stall_speed_rad_s: float = math.radians(0.1)
 
     @property
     def stall_steps(self):
@@ -372,6 +378,7 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
     centroid_obj = scene.target_centroid
     v_prev = np.zeros(6)
     norms, stall = [], cfg.stall_steps  # ‖e‖ of every step (NaN: held), the stall window
+    slow = 0  # the steps in a row whose applied screw was slower than the stall speeds
     for k in range(cfg.max_steps + 1):
         q_k, cam2world, J, jm, manip = state, state, None, np.nan, np.nan
         if robot is not None:
@@ -398,7 +405,7 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
                 reason = "out_of_view"
             elif robot is not None and manip < cfg.min_manipulability:
                 reason = "singularity"
-            elif stalled(norms, en, stall, cfg):
+            elif slow >= stall and stalled(norms, en, stall, cfg):
                 reason = "local_minimum"
         norms.append(en if e is not None else np.nan)
         stop = reason != "step_cap" or k == cfg.max_steps
@@ -417,6 +424,7 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
         if stop:
             event = reason
         v = np.zeros(6) if v is None else v
+        slow = slow + 1 if is_slow(v, cfg) else 0
         info = getattr(source, "last_info", None)
         # the true features of a measuring source are computed after the loop, from the
         # exact Measurement kept here: bookkeeping, not control, kept out of the step
@@ -431,6 +439,12 @@ def run_servo(scene, law, source, cfg, initial, robot=None, progress=None):
                      converged_at if reason == "converged" else None)
     result.source_arrays = source.arrays() if hasattr(source, "arrays") else {}
     return result
+
+
+def is_slow(v, cfg):
+    """Whether the screw ``v`` (6,) is slower than both stall speeds."""
+    return bool(np.linalg.norm(v[:3]) < cfg.stall_speed_m_s
+                and np.linalg.norm(v[3:]) < cfg.stall_speed_rad_s)
 
 
 def stalled(norms, en, window, cfg):
