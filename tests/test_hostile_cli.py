@@ -201,12 +201,13 @@ def test_every_option_has_help():
 
 
 def test_a_reader_that_leaves_early_gets_no_traceback(tmp_path):
-    # `vsreplay sweep SPEC --dry-run | head -1`: the pipe closes under the listing
+    # `vsreplay sweep SPEC --dry-run | true`: the reader is gone before the first line (a
+    # reader that leaves after some lines, `| head -1`, races the writer: the lines may
+    # all fit in the pipe first)
     proc = subprocess.run(f"{sys.executable} -m vsreplay.cli sweep "
                           f"datasets/sweeps/occlusion-clutter.toml --out {tmp_path / 'o'} "
-                          f"--dry-run | head -c 10; exit ${{PIPESTATUS[0]}}",
+                          f"--dry-run | true; exit ${{PIPESTATUS[0]}}",
                           shell=True, executable="/bin/bash", capture_output=True, text=True,
                           timeout=120)
-    assert proc.stdout == "sweep occl"
     assert proc.stderr == "" and proc.returncode == 141
     assert not (tmp_path / "o").exists()

@@ -42,8 +42,10 @@ RENDER_MS_FIXED = 60.0
 RENDER_MS_PER_MPIX = 600.0
 TRACK_MS = {"seed": 3.0, "ecc": 15.0, "klt": 4.0, "orb": 12.0, "sift": 40.0}
 #: One sampled servo trial's cost by its source's kind, s of one core (a few hundred steps
-#: of the twin; a rendered step renders and tracks a frame).
-TRIAL_S = {"truth": 0.1, "noise": 0.2, "replay": 0.2, "rendered": 60.0}
+#: of the twin on point features; a rendered step renders and tracks a frame), and the
+#: factor of the laws on a planar outline (fitted on the domains of datasets/sweeps).
+TRIAL_S = {"truth": 0.1, "noise": 0.2, "replay": 0.2, "rendered": 30.0}
+OUTLINE_LAWS_FACTOR = {"hybrid": 10.0, "2half-d": 10.0, "moments": 10.0}
 
 
 def spec_hash(spec):
@@ -174,8 +176,15 @@ def estimate(jobs):
             "trials": sum(len(u["trials"]) for j in jobs for u in j.get("domain", [])),
             "frames": frames,
             "estimated_render_s": render_s, "estimated_track_s": track_s,
-            "estimated_servo_s": sum(len(u["trials"]) * TRIAL_S.get(
-                u["source"].split(":")[0], 1.0) for j in jobs for u in j.get("domain", []))}
+            "estimated_servo_s": sum(len(u["trials"]) * _trial_s(u) for j in jobs
+                                     for u in j.get("domain", []))}
+
+
+def _trial_s(unit):
+    """The cost model's seconds of one trial of a domain unit."""
+    kind = unit["source"].split(":")[0]
+    factor = 1.0 if kind == "rendered" else OUTLINE_LAWS_FACTOR.get(unit["law"], 1.0)
+    return TRIAL_S.get(kind, 1.0) * factor
 
 
 def check_sweep_destination(out_dir, spec, inputs=()):
