@@ -344,11 +344,7 @@ def _parse_sweep_gate(part, where):
     if not isinstance(part.get("not_worse", []), list):
         raise InputError(f"{where}: field 'sweep.not_worse': expected [[sweep.not_worse]] "
                          f"entries, found {_type(part['not_worse'])}")
-    trackers = part.get("trackers")
-    if trackers is not None and (not isinstance(trackers, list) or not all(
-            isinstance(t, str) for t in trackers)):
-        raise InputError(f"{where}: field 'sweep.trackers': expected a list of tracker "
-                         f"names, found {trackers!r}")
+    trackers = _name_list(part, "trackers", where, "sweep.trackers", "tracker")
     thresholds = []
     for metric, spec in (part.get("metrics") or {}).items():
         f = f"sweep.metrics.{_key(metric)}"
@@ -390,6 +386,16 @@ def _parse_sweep_gate(part, where):
                      None if trackers is None else tuple(trackers), servo)
 
 
+def _name_list(part, key, where, field, what):
+    """``part[key]``: None or a list of names; InputError naming ``field`` otherwise."""
+    names = part.get(key)
+    if names is not None and (not isinstance(names, list) or not all(
+            isinstance(x, str) for x in names)):
+        raise InputError(f"{where}: field '{field}': expected a list of {what} names, found "
+                         f"{names!r}")
+    return names
+
+
 def _parse_servo_gate(part, where):
     """The ``[sweep.servo]`` part (see the module docstring)."""
     f = "sweep.servo"
@@ -399,11 +405,7 @@ def _parse_servo_gate(part, where):
     if set(part) - known:
         raise InputError(f"{where}: field '{f}': unknown key {sorted(set(part) - known)[0]!r}"
                          f"; expected {', '.join(sorted(known))}")
-    laws = part.get("laws")
-    if laws is not None and (not isinstance(laws, list) or not all(
-            isinstance(x, str) for x in laws)):
-        raise InputError(f"{where}: field '{f}.laws': expected a list of law names, found "
-                         f"{laws!r}")
+    laws = _name_list(part, "laws", where, f"{f}.laws", "law")
     checks = []
     for kind in SERVO_KINDS:
         if kind in part:
@@ -701,7 +703,7 @@ def _sweep_checks(path, config):
 def _servo_checks(path, doc, config):
     """The ``[sweep.servo]`` checks of a sampled sweep folder."""
     from vsreplay.fileio import read_parquet
-    from vsreplay.sweeps.domainstats import counted
+    from vsreplay.sweeps.domainstats import paired_success, paired_trials
     from vsreplay.sweeps.proportions import paired_difference_lower_bound
 
     gate, stats = config.sweep.servo, doc.get("domain_statistics")
@@ -736,10 +738,7 @@ def _servo_checks(path, doc, config):
     if gate.not_worse:
         df = read_parquet(Path(path) / "domain_results.parquet", "the sweep's domain results")
         for nw in gate.not_worse:
-            ca, cb = (counted(df[df["condition"] == x]) for x in (nw.a, nw.b))
-            m = ca.merge(cb, on=["sequence", "sample"], suffixes=("_a", "_b"))
-            r = paired_difference_lower_bound((m["outcome_a"] == "converged").to_numpy(bool),
-                                              (m["outcome_b"] == "converged").to_numpy(bool))
+            r = paired_difference_lower_bound(*paired_success(paired_trials(df, nw.a, nw.b)))
             passed = r["bound"] is not None and r["bound"] >= -nw.margin
             out.append(Check(
                 metric="success_rate", kind="not_worse", limit=nw.margin, threshold=nw.margin,

@@ -78,17 +78,27 @@ def binned_rates(df, column, laws, level=0.95, bins=BINS):
     return {"edges": edges, "laws": out}
 
 
+def paired_trials(df, a, b):
+    """The trials of conditions ``a`` and ``b`` from the same initial poses, both counted:
+    one row per (sequence, sample), their columns suffixed ``_a`` and ``_b``."""
+    ca, cb = counted(df[df["condition"] == a]), counted(df[df["condition"] == b])
+    return ca.merge(cb, on=["sequence", "sample"], suffixes=("_a", "_b"))
+
+
+def paired_success(m):
+    """Each side's success (bool arrays) of :func:`paired_trials`' rows."""
+    return ((m["outcome_a"] == "converged").to_numpy(bool),
+            (m["outcome_b"] == "converged").to_numpy(bool))
+
+
 def law_pair(df, a, b, level=0.95):
     """Law ``a`` against ``b`` on the same trials (by sequence and sample, both counted):
     McNemar's exact test on success and the Wilcoxon signed-rank test of the path-length
     ratio (a - b) where both converged."""
     from vsreplay.sweeps.stats import paired_comparison
 
-    key = ["sequence", "sample"]
-    ca, cb = counted(df[df["condition"] == a]), counted(df[df["condition"] == b])
-    m = ca.merge(cb, on=key, suffixes=("_a", "_b"))
-    test = mcnemar_exact((m["outcome_a"] == "converged").to_numpy(bool),
-                         (m["outcome_b"] == "converged").to_numpy(bool))
+    m = paired_trials(df, a, b)
+    test = mcnemar_exact(*paired_success(m))
     both = m[(m["outcome_a"] == "converged") & (m["outcome_b"] == "converged")]
     path = None
     if len(both) >= 2:

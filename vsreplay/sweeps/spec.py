@@ -172,23 +172,30 @@ class SweepSpec(_Model):
             raise ValueError(f"'trackers' lists a tracker twice: {self.trackers}")
         if len(set(self.laws)) != len(self.laws):
             raise ValueError(f"'laws' lists a law twice: {self.laws}")
+        if self.samples is not None and not self.laws:
+            raise ValueError("'samples' draws initial poses of servo trials: give 'laws'")
         if not self.trackers and not self.laws:
             raise ValueError("nothing to run: give 'trackers', 'laws' or both")
-        if self.samples is not None and self.trackers and "trackers" in self.model_fields_set:
+        if self.samples is not None and self.trackers:
             raise ValueError("'samples' draws servo trials, which score no tracker: leave "
                              "'trackers' out (a rendered source names its tracker)")
         if (self.samples is None) != (not self.sample):
             raise ValueError("give 'samples' (how many trials) and [[sample]] entries "
                              "together")
-        if self.samples is not None and not self.laws:
-            raise ValueError("'samples' draws initial poses of servo trials: give 'laws'")
         if self.samples is None and self.servo.sources is not None:
             raise ValueError("'servo.sources' compares sources over sampled initial poses: "
                              "give 'samples' (or one 'servo.source')")
         check_samples(self.sample)
-        if self.samples is not None and "trackers" not in self.model_fields_set:
-            object.__setattr__(self, "trackers", ())  # a sampled sweep renders nothing
         return self
+
+    @model_validator(mode="before")
+    @classmethod
+    def _sampled_renders_nothing(cls, data):
+        """A sampled sweep's trackers default to none (it renders nothing)."""
+        if isinstance(data, dict) and data.get("samples") is not None \
+                and "trackers" not in data:
+            data = {**data, "trackers": []}
+        return data
 
     def resolved(self):
         """Every field, defaults filled in, as JSON-ready data (``trackers_file`` only where
