@@ -36,6 +36,16 @@ def _with(path, value):
     ("lighting.lights", [{"kind": "spot"}], r"a spot light needs position_m"),
     ("casters", [{"light": 3}], r"casters\[0\].light = 3: only 1 light\(s\)"),
     ("name", "bad name", r"field 'name': String should match pattern"),
+    ("camera.gains", [[0.5, 1, 1, 1], [0.2, 1, 1, 1]],
+     r"field 'camera.gains': Value error, keyframe times s must be strictly increasing"),
+    ("camera.gains", [[0.0, 0.0, 1, 1]], r"field 'camera.gains.0.1': Input should be greater "
+                                         r"than 0"),
+    ("camera.gains", [[0.0, 1, 1]], r"field 'camera.gains.0': "),
+    ("clutter.support_color", [0.9, 0.9, 0.9],
+     r"support_color applies to a plain support only \(support_texture = 'plain'\), got "
+     r"support_texture = 'wood'"),
+    ("target.backing", {"size_m": [0.1, 0.1], "texture": "wood"},
+     r"field 'target.backing.texture': Input should be 'stripes'"),
 ])
 def test_bad_values_name_the_file_and_field(path, value, message):
     with pytest.raises(SpecError, match=message):
@@ -61,7 +71,7 @@ def test_defaults_are_resolved_and_spec_is_frozen():
     r = s.resolved()
     assert r["camera"] == {"width": 640, "height": 480, "fx": 600.0, "fy": 600.0, "cx": None,
                            "cy": None, "color": "rgb", "noise_std": 0.0, "blur_samples": 1,
-                           "exposure_s": 0.0}
+                           "exposure_s": 0.0, "gains": []}
     assert specmod.parse_spec(r) == s  # resolving is idempotent
     with pytest.raises(Exception, match="frozen"):
         s.camera.width = 10

@@ -289,9 +289,30 @@ def _add_clip(image, field):
     return out
 
 
-def finish_image(spec, image, rng, field=None):
-    """Gray conversion and sensor noise of a rendered colour image (uint8 in, uint8 out);
-    ``field``: the noise, drawn beforehand (see :meth:`RenderSession.noise_fields`)."""
+def camera_gains(spec, k):
+    """The camera's per-channel gains (3,) at frame ``k``: ``camera.gains`` interpolated
+    linearly at ``s = k / (frames - 1)`` (held beyond the first and last keyframes), or
+    None without keyframes."""
+    keys = spec.camera.gains
+    if not keys:
+        return None
+    s = k / max(spec.frames - 1, 1)
+    t = np.array([g[0] for g in keys])
+    return np.array([np.interp(s, t, [g[c] for g in keys]) for c in (1, 2, 3)])
+
+
+def _apply_gains(image, gains):
+    """``image`` (H, W, 3) uint8 with each channel times its gain, rounded and clipped."""
+    out = image.astype(np.float32) * gains.astype(np.float32)
+    return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
+def finish_image(spec, image, rng, field=None, gains=None):
+    """Gains, gray conversion and sensor noise of a rendered colour image (uint8 in, uint8
+    out); ``field``: the noise, drawn beforehand (see :meth:`RenderSession.noise_fields`);
+    ``gains`` (3,): the camera's per-channel gains (:func:`camera_gains`), None: 1."""
+    if gains is not None:
+        image = _apply_gains(image, gains)
     if spec.camera.color == "gray":
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
     if spec.camera.noise_std > 0:
@@ -452,8 +473,9 @@ class RenderSession:
         beforehand (e.g. in another thread while the frame renders)."""
         rng = child_rng(self.spec.seed, "noise", 0, k)
         fields = fields or [None] * len(images)
-        return [finish_image(self.spec, im, rng, f) for im, f in zip(images, fields,
-                                                                       strict=True)]
+        gains = camera_gains(self.spec, k)
+        return [finish_image(self.spec, im, rng, f, gains)
+                for im, f in zip(images, fields, strict=True)]
 
     def noise_fields(self, k):
         """The sensor noise of frame ``k``'s image(s) (int16, one per camera), or None

@@ -92,7 +92,10 @@ class Pose(_Model):
 
 
 class Camera(_Model):
-    """Pinhole intrinsics and sensor effects. ``cx``/``cy`` default to the image centre."""
+    """Pinhole intrinsics and sensor effects. ``cx``/``cy`` default to the image centre.
+    ``gains``: keyframes ``[s, r, g, b]`` (``s`` in [0, 1] of the sequence) of the
+    camera's per-channel gains, linear in between (exposure and white balance drift;
+    applied to the rendered sRGB levels before gray conversion and noise); none: 1."""
 
     width: Annotated[int, Field(ge=16, le=limits.MAX_IMAGE_SIDE)] = 640
     height: Annotated[int, Field(ge=16, le=limits.MAX_IMAGE_SIDE)] = 480
@@ -104,6 +107,17 @@ class Camera(_Model):
     noise_std: Annotated[float, Field(ge=0.0, le=50.0)] = 0.0
     blur_samples: Annotated[int, Field(ge=1, le=16)] = 1
     exposure_s: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
+    gains: list[tuple[Fraction, Annotated[float, Field(gt=0.0, le=4.0)],
+                      Annotated[float, Field(gt=0.0, le=4.0)],
+                      Annotated[float, Field(gt=0.0, le=4.0)]]] = []
+
+    @field_validator("gains")
+    @classmethod
+    def _gain_times(cls, v):
+        s = [k[0] for k in v]
+        if any(b <= a for a, b in itertools.pairwise(s)):
+            raise ValueError(f"keyframe times s must be strictly increasing, got {s}")
+        return v
 
 
 class Stereo(_Model):
@@ -113,15 +127,19 @@ class Stereo(_Model):
 
 
 class Backing(_Model):
-    """A plain box that a planar target is printed on (a box face, a board), centred
+    """A box that a planar target is printed on (a box face, a board), centred
     ``offset_m`` from the target's origin: its front face ``gap_m`` behind the target's
-    plane, ``depth_m`` deep, one flat ``color``."""
+    plane, ``depth_m`` deep, one flat ``color``, or printed with a ``texture`` on every
+    face (each face the whole texture, at ``texture_contrast``: a printed carton)."""
 
     size_m: tuple[Positive, Positive]
     depth_m: Positive = 0.05
     gap_m: Annotated[float, Field(ge=0.0001, le=0.01)] = 0.0003
     offset_m: Vec2 = (0.0, 0.0)
     color: Color = (0.1, 0.1, 0.11)
+    texture: Literal["stripes", "checker", "solid", "blobs", "text"] | None = None
+    texture_contrast: Fraction = 1.0
+    texture_px: Annotated[int, Field(ge=32, le=4096)] = 512
 
 
 class _PlanarTarget(_Model):
@@ -209,13 +227,16 @@ Target = Annotated[
 
 
 class Clutter(_Model):
-    """A textured support plane and random distractors beside (and behind) the target."""
+    """A textured support plane and random distractors beside (and behind) the target.
+    ``support_color``: a plain support of that one flat colour (a painted wall) instead of
+    the palette's (``support_texture = "plain"`` only)."""
 
     support: bool = True
     support_size_m: tuple[Positive, Positive] = (1.2, 0.9)
     support_depth_m: Annotated[float, Field(ge=0.0005, le=2.0)] = 0.001
     support_texture: Literal["wood", "cloth", "paper", "plain"] = "wood"
     support_contrast: Fraction = 0.5
+    support_color: Color | None = None
     density_per_m2: Annotated[float, Field(ge=0.0, le=200.0)] = 0.0
     contrast: Fraction = 0.8
     kinds: Annotated[list[Literal["box", "cylinder", "patch"]], Field(min_length=1)] = [
@@ -223,6 +244,13 @@ class Clutter(_Model):
     radius_m: Positive = 0.4
     keep_out_m: Annotated[float, Field(ge=0.0)] = 0.01
     behind_fraction: Fraction = 0.0
+
+    @model_validator(mode="after")
+    def _colour_is_plain(self):
+        if self.support_color is not None and self.support_texture != "plain":
+            raise ValueError(f"support_color applies to a plain support only (support_texture "
+                             f"= 'plain'), got support_texture = '{self.support_texture}'")
+        return self
 
 
 class LightSpec(_Model):

@@ -136,7 +136,7 @@ def _planar_target(spec, rng, textured=True):
     surface = Surface(texture=texture) if t.color is None else Surface(color=tuple(t.color))
     objs = [SceneObject("target", "target", V, F, uv if t.color is None else None, surface)]
     if t.backing is not None:
-        objs.append(_backing(t.backing))
+        objs.append(_backing(t.backing, rng))
     contour = _lift(shapes.sample_closed_polygon(V[:, :2], t.contour_samples))
     circle = t.kind == "ellipse" and t.semi_axes_m[0] == t.semi_axes_m[1]
     geom = TargetGeometry(t.kind, contour, None if corners is None else _lift(corners @ R2.T),
@@ -144,13 +144,19 @@ def _planar_target(spec, rng, textured=True):
     return objs, geom
 
 
-def _backing(b):
-    """The plain box a target is printed on: front face ``gap_m`` behind the target plane
-    (role "support": it lies behind the target and never hides it)."""
-    V, F, _uv = shapes.box_mesh((*b.size_m, b.depth_m))
+def _backing(b, rng):
+    """The box a target is printed on: front face ``gap_m`` behind the target plane
+    (role "support": it lies behind the target and never hides it); printed with its
+    texture (drawn from ``rng``, after the target's) when it has one and ``rng`` is given
+    (the servo twin's geometry needs no texture)."""
+    V, F, uv = shapes.box_mesh((*b.size_m, b.depth_m))
     centre = (*b.offset_m, b.gap_m + b.depth_m / 2.0)
-    return SceneObject("backing", "support", V, F, None, Surface(color=tuple(b.color)),
-                       _pose(centre))
+    if b.texture is None or rng is None:
+        return SceneObject("backing", "support", V, F, None, Surface(color=tuple(b.color)),
+                           _pose(centre))
+    tex = textures.pattern_texture(rng, b.texture, *_texture_size(b.size_m, b.texture_px),
+                                   contrast=b.texture_contrast)
+    return SceneObject("backing", "support", V, F, uv, Surface(texture=tex), _pose(centre))
 
 
 def _point_target(spec):
@@ -194,6 +200,10 @@ def _support(spec, rng):
     V, F, uv = shapes.planar_mesh(outline)
     # about 1.7 px/mm (a 1.2 m table in 2048 px), at most 4096 px on the long side
     longest = int(min(4096, max(512, round(1700 * max(w, h)))))
+    if c.support_color is not None:  # a painted wall: one flat colour
+        return SceneObject("support", "support", V, F, None,
+                           Surface(color=tuple(c.support_color)),
+                           _pose((0.0, 0.0, c.support_depth_m)))
     tex = textures.surface_texture(rng, c.support_texture, *_texture_size((w, h), longest),
                                    contrast=c.support_contrast)
     return SceneObject("support", "support", V, F, uv, Surface(texture=tex),
