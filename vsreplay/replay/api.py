@@ -47,6 +47,11 @@ class TrackStep:
         (the seed tracker: of the homography's 8); None where a tracker does not say.
     timings_ms : dict of str to float
         Wall time of each stage of this step, ms.
+    lost_reason : str or None
+        With status "lost", which test said so where the tracker tells (the seed tracker:
+        "edges", too few normals found an edge; "inliers", too few agreed with the fit;
+        "appearance", the template's texture is elsewhere; "nis", the innovations of a
+        window of frames were too large).
     """
 
     contour_px: np.ndarray | None
@@ -58,6 +63,7 @@ class TrackStep:
     dof: int | None = None
     constrained: int | None = None
     timings_ms: dict = field(default_factory=dict)
+    lost_reason: str | None = None
 
 
 class Tracker(Protocol):

@@ -185,7 +185,7 @@ def read_run(path):
 
 
 #: frames.parquet's columns that hold text; every other one holds numbers or booleans.
-TEXT_COLUMNS = ("event", "status", "error_raised")
+TEXT_COLUMNS = ("event", "status", "error_raised", "lost_reason")
 _EVENTS = {"init", "track", "skip"}
 
 

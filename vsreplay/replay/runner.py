@@ -82,7 +82,8 @@ def run_tracker(tracker, dataset, protocol=None, progress=None, init_contour=Non
         One per frame: frame, event (init / track / skip), status, failure, the
         tracker's homography (init -> current), its reference frame, timings, and in
         ``error_raised`` why a frame has no usable output (an exception, a time-out, a
-        contour of the wrong shape or not finite).
+        contour of the wrong shape or not finite), in ``lost_reason`` which of its tests
+        made a tracker report "lost" where it says (``TrackStep.lost_reason``; "" else).
     contours : ndarray, shape (T, N, 2), float64
         The tracked contour per frame (NaN where none).
     """
@@ -129,7 +130,7 @@ class _Loop:
 
     def step(self, k, image):
         row = {"frame": k, "event": "track", "status": "", "failure": False, "init_frame": -1,
-               "error_raised": ""}
+               "error_raised": "", "lost_reason": ""}
         self.rows.append(row)
         if k <= self.skip_until:
             row["event"] = "skip"
@@ -197,6 +198,8 @@ class _Loop:
 
     def _record(self, k, row, step):
         row["status"] = step.status
+        if step.lost_reason is not None:
+            row["lost_reason"] = str(step.lost_reason)
         row["iterations"] = step.iterations
         row["nis"] = np.nan if step.nis is None else float(step.nis)
         row["dof"] = 0 if step.dof is None else int(step.dof)

@@ -75,6 +75,18 @@ class ShapeTrackerConfig:
     coarse_recheck_fraction: float = 0.6
     coarse_check_px: float = 2.0
     reference_width_px: int = 640
+    # integrity (:mod:`vsreplay.replay.integrity`): the template's cells found again in the
+    # image warped back by the homography; "lost" when the outline they imply is more than
+    # integrity_fire_px (RMS) from the tracker's (then the tracker moves there)
+    integrity: bool = True
+    integrity_fire_px: float = 3.0
+    integrity_min_ncc: float = 0.7
+    integrity_min_cells: int = 8
+    integrity_relocate: bool = True
+    # the windowed NIS test (frames, first frames for the noise scale, false alarm rate)
+    integrity_nis: bool = False
+    integrity_nis_window: int = 10
+    integrity_nis_alpha: float = 1e-3
 
     #: the parameters whose px are image motion or search reach: scaled with the image
     #: width beyond ``reference_width_px`` (:meth:`for_width`); noise, edge blur and

@@ -69,7 +69,7 @@ from vsreplay.geometry.homography import (
     homography_from_points,
 )
 from vsreplay.geometry.polygon import resample_closed
-from vsreplay.replay import bspline, colour, kalman, robust
+from vsreplay.replay import bspline, colour, integrity, kalman, robust
 from vsreplay.replay.api import LOST, TRACKING, TrackStep, to_gray
 from vsreplay.replay.edges import EdgeSearch
 from vsreplay.replay.shape_config import ShapeTrackerConfig
@@ -188,6 +188,13 @@ class ShapeTracker(_ImageMotion):
         if self.cfg.points:
             self._detect_points(gray, np.eye(3))
         self._plain = self._is_plain()
+        self._appearance = None
+        if c.integrity:
+            sigma = self._noise_sigma if self._noise_sigma is not None else noise_sigma(gray)
+            self._appearance = integrity.appearance_template(gray, self.template, sigma)
+        self._nis_window = integrity.NisWindow(c.integrity_nis_window,
+                                               2 * c.integrity_nis_window,
+                                               c.integrity_nis_alpha)
 
     def _is_plain(self):
         """Whether the target is plain: in colour, too few corners inside it in the first
@@ -297,16 +304,54 @@ class ShapeTracker(_ImageMotion):
                 self._prune_and_refill_points(gray, H_img)
         t4 = time.perf_counter()
         timings["match_ms"] = 1e3 * (t4 - t3)
-        self.lost = not enough or inliers < self.cfg.min_inlier_fraction
-        if self.lost:
+        reason = "edges" if not enough else (
+            "inliers" if inliers < self.cfg.min_inlier_fraction else None)
+        if reason is None and self.cfg.integrity:
+            reason = self._integrity(gray, nis, dof)
+        self.lost = reason is not None
+        if self.lost and reason in ("edges", "inliers"):
             self.H = homography_from_points(self.template,
                                             self._contour(self.kf.x[:6], x_prev)[0])
-        timings["total_ms"] = 1e3 * (time.perf_counter() - t0)
+        t5 = time.perf_counter()
+        timings["integrity_ms"] = 1e3 * (t5 - t4)
+        timings["total_ms"] = 1e3 * (t5 - t0)
         return TrackStep(
             contour_px=apply_homography(self.H, self.contour0), homography=self.H.copy(),
             status=LOST if self.lost else TRACKING, iterations=iterations,
             constrained=constrained,
-            covariance=self.kf.P[:6, :6].copy(), nis=nis, dof=dof, timings_ms=timings)
+            covariance=self.kf.P[:6, :6].copy(), nis=nis, dof=dof, timings_ms=timings,
+            lost_reason=reason)
+
+    def _integrity(self, gray, nis, dof):
+        """The integrity tests of a frame the edges said was tracked
+        (:mod:`~vsreplay.replay.integrity`): "appearance" when the template's texture
+        puts the outline more than ``integrity_fire_px`` (RMS) from the matched one (the
+        tracker then moves there: the filter's shape and the interior points start again
+        from that homography), "nis" when the windowed NIS test fires (if enabled);
+        None when both pass or abstain."""
+        c = self.cfg
+        nis_fired = c.integrity_nis and self._nis_window.add(nis, dof)
+        if self._appearance is not None:
+            H_true, rms_px, _ = integrity.appearance_check(
+                self._appearance, gray, self.H, c.integrity_min_ncc, c.integrity_min_cells,
+                c.integrity_fire_px)
+            if H_true is not None and rms_px > c.integrity_fire_px:
+                if c.integrity_relocate:
+                    self._relocate(gray, H_true)
+                return "appearance"
+        return "nis" if nis_fired else None
+
+    def _relocate(self, gray, H):
+        """Start again from homography ``H`` (3, 3): the filter's shape vector and the
+        perspective remainder from its contour, and new interior points found through it
+        (the old ones' template coordinates came through the wrong homographies; without
+        points the edges that drew the contour away would draw it back)."""
+        self.H = H
+        self._reset_state(apply_homography(H, self.template))
+        self._H_seen, self._seen_all = H, False
+        self.pt_cur, self.pt_template = np.zeros((0, 2)), np.zeros((0, 2))
+        if self.cfg.points:
+            self._detect_points(gray, H)
 
     def _completion_reference(self):
         """The homography (3, 3) whose contour the hidden part's motion is measured from
