@@ -69,7 +69,7 @@ from vsreplay.geometry.homography import (
     homography_from_points,
 )
 from vsreplay.geometry.polygon import resample_closed
-from vsreplay.replay import bspline, colour, integrity, kalman, robust
+from vsreplay.replay import bspline, colour, integrity, kalman, match_loop, robust
 from vsreplay.replay.api import LOST, TRACKING, TrackStep, to_gray
 from vsreplay.replay.edges import EdgeSearch
 from vsreplay.replay.shape_config import ShapeTrackerConfig
@@ -292,7 +292,7 @@ class ShapeTracker(_ImageMotion):
         timings["update_ms"] = 1e3 * (t3 - t2)
         iterations, inliers, constrained = 0, 0.0, 0
         if enough:
-            H_img, iterations, inliers, matched, constrained = self._match(
+            H_img, iterations, inliers, matched, constrained = self._match_compiled(
                 gray, self._affine_increment(self.kf.x[:6], x_prev) @ self.H,
                 edges if self.cfg.match_reuse_edges else None,
                 self._completion_reference())
@@ -434,8 +434,14 @@ class ShapeTracker(_ImageMotion):
         self.kf.nis = nis
         return nis, dof
 
+    def _match_compiled(self, gray, H0, edges=None, H_prev=None):
+        """:meth:`_match` with its iterations in one compiled call
+        (:func:`match_loop.match`; equal to 1e-9 px): what :meth:`track` runs."""
+        return match_loop.match(self, gray, H0, edges, H_prev)
+
     def _match(self, gray, H0, edges=None, H_prev=None):
-        """Perspective refinement (module doc, step 4): returns ``(H, iterations, inliers,
+        """Perspective refinement (module doc, step 4; the reference of
+        :meth:`_match_compiled`, which the tracker runs): returns ``(H, iterations, inliers,
         matched, constrained)``, ``matched`` (M, 2) px the template mapped by ``H``,
         ``constrained`` the number of the homography's 8 directions the last step could
         see (:func:`robust.constrained_step`); of the others, those that move the curve
