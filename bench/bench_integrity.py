@@ -3,9 +3,9 @@ what they catch (a command, not a test: it renders a lot).
 
 For each planar catalogue scenario and size (``--sizes``, default 320x240 640x480
 1280x960; the datasets cached as bench_catalogue.py caches them) the seed tracker runs
-three ways: as before the tests (``integrity=false``), with them (the default), and with
-them reporting but not moving the contour (``integrity_relocate=false``, to see when the
-appearance test fires on its own). Per run: failures per 100 frames, mean contour error,
+four ways: as before the tests (``integrity=false``), with them (the default), with them
+reporting but not moving the contour (``integrity_relocate=false``, to see when the
+appearance test fires on its own), and so with the windowed NIS test on as well. Per run: failures per 100 frames, mean contour error,
 frames reported "lost" per 100 (and by which test), the longest run of frames reported
 "tracking" while the corner RMS error is above 5 px, the first frame above 5 px and the
 first frame the appearance test fired, and the median cost of the tests. Writes
@@ -27,7 +27,8 @@ from vsreplay.outputs import interrupt_on_sigterm
 from vsreplay.synth.scenarios import list_scenarios, load_scenario
 
 WAYS = (("before", "seed?integrity=false"), ("with", "seed"),
-        ("report only", "seed?integrity_relocate=false"))
+        ("report only", "seed?integrity_relocate=false"),
+        ("nis too", "seed?integrity_relocate=false&integrity_nis=true"))
 BAD_PX = 5.0
 
 
@@ -114,11 +115,12 @@ def write(rows, frames, out_dir):
             ("ms", "tests' median cost (ms)")]
     return write_tables(
         "integrity", "The seed tracker's integrity tests over the catalogue",
-        [(f"Every planar scenario and size, three ways ({length})", cols, rows)],
+        [(f"Every planar scenario and size, four ways ({length})", cols, rows)],
         "python bench/bench_integrity.py " + " ".join(sys.argv[1:]),
         notes=["before: integrity=false (the tracker as it was); with: the default; report "
                "only: integrity_relocate=false (the appearance test reports lost but does "
-               "not move the contour).",
+               "not move the contour); nis too: the same with integrity_nis=true (the "
+               "windowed NIS test, off by default).",
                "Failures: the replay protocol's (alignment error above 10 px, then 5 frames "
                "skipped and a new start); lost: frames the tracker itself reported lost, by "
                "the test that said so (edges, inliers, appearance).",
