@@ -5,10 +5,12 @@ For each planar catalogue scenario and size (``--sizes``, default 320x240 640x48
 1280x960; the datasets cached as bench_catalogue.py caches them) the seed tracker runs
 four ways: as before the tests (``integrity=false``), with them (the default), with them
 reporting but not moving the contour (``integrity_relocate=false``, to see when the
-appearance test fires on its own), and so with the windowed NIS test on as well. Per run: failures per 100 frames, mean contour error,
-frames reported "lost" per 100 (and by which test), the longest run of frames reported
-"tracking" while the corner RMS error is above 5 px, the first frame above 5 px and the
-first frame the appearance test fired, and the median cost of the tests. Writes
+appearance test fires on its own), and so with the windowed NIS test on as well. Per
+run: failures per 100 frames, mean contour error, frames reported "lost" per 100 (and by
+which test), the longest run of frames reported "tracking" while the corner RMS error is
+above 5 px, the first frame above 5 px and the first frame the appearance test fired, the
+frames it fired on while the truth says the contour was right, and the median cost of the
+tests. Writes
 docs/benchmarks/integrity.md and integrity.json (or into ``--out``).
 
 Usage: .venv/bin/python bench/bench_integrity.py [--scenario NAME ...] [--sizes WxH ...]

@@ -197,3 +197,17 @@ def test_lighting_alone_raises_no_alarm(tmp_path):
     df = _run(ds, "seed")
     assert (df.loc[df["event"] == "track", "status"] == "tracking").all()
     assert not df["failure"].any()
+
+
+def test_the_lost_reason_crosses_trax_as_a_property():
+    from vsreplay.replay.api import LOST, TrackStep
+    from vsreplay.replay.trax_client import _reason_text
+    from vsreplay.replay.trax_server import step_properties
+
+    step = TrackStep(None, None, LOST, lost_reason="appearance")
+    assert step_properties(step)["lost_reason"] == "appearance"
+    assert "lost_reason" not in step_properties(TrackStep(None, None))
+    assert _reason_text("appearance") == "appearance"
+    assert _reason_text("edges\nand more") == "edges"
+    assert _reason_text("a\x07b" + "x" * 60) == "ab" + "x" * 38
+    assert _reason_text("") is None and _reason_text(None) is None

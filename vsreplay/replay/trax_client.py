@@ -498,7 +498,8 @@ class TraxTracker:
         return TrackStep(contour, _homography(props.get("homography")),
                          LOST if lost else TRACKING, iterations=_int(props.get("iterations")) or 0,
                          nis=nis, dof=dof if nis is not None else None,
-                         constrained=_int(props.get("constrained")), timings_ms=timings)
+                         constrained=_int(props.get("constrained")), timings_ms=timings,
+                         lost_reason=_reason_text(props.get("lost_reason")) if lost else None)
 
     # ------------------------------------------------------------------ conversions
     def _region(self, contour):
@@ -556,3 +557,13 @@ def _float(text):
     except (TypeError, ValueError):
         return None
     return v if np.isfinite(v) else None
+
+
+def _reason_text(text, limit=40):
+    """A TraX tracker's ``lost_reason`` property as one line of at most ``limit``
+    printable characters, or None."""
+    if text is None:
+        return None
+    line = "".join(ch for ch in str(text).splitlines()[0] if ch.isprintable()) \
+        if str(text).strip() else ""
+    return line[:limit] or None

@@ -47,8 +47,8 @@ def initial_contour(trax, region, *properties):
 
 def step_properties(step):
     """What a TrackStep says beside its contour, as TraX properties (text): the homography
-    (9 numbers, full precision), the NIS and its degrees of freedom, iterations and
-    constrained directions, where it has them."""
+    (9 numbers, full precision), the NIS and its degrees of freedom, iterations,
+    constrained directions and why it is lost, where it has them."""
     out = {"iterations": str(int(step.iterations))}
     if step.homography is not None and np.all(np.isfinite(step.homography)):
         out["homography"] = ",".join(repr(float(h)) for h in np.ravel(step.homography))
@@ -56,6 +56,8 @@ def step_properties(step):
         out["nis"], out["dof"] = repr(float(step.nis)), str(int(step.dof))
     if step.constrained is not None:
         out["constrained"] = str(int(step.constrained))
+    if step.lost_reason:
+        out["lost_reason"] = str(step.lost_reason)
     return out
 
 
