@@ -80,6 +80,9 @@ def test_a_slid_side_is_measured_and_the_true_homography_found(page, off_px):
     wrong = _right_side_off(off_px)
     true_rms = integrity.outline_rms(wrong, TRUE_H, tmpl.outline)
     H_true, rms, _ = integrity.appearance_check(tmpl, frame, wrong)
+    if off_px < 3.0:  # most cells moved by less than 1 px: no fit, and nothing to fire
+        assert H_true is None and rms == 0.0 and true_rms < 3.0
+        return
     assert H_true is not None
     # the estimate within 0.5 px of the outline's true RMS distance; the homography found
     # puts the outline within 0.3 px of the truth's

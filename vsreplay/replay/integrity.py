@@ -29,7 +29,7 @@ import numba
 import numpy as np
 from scipy import stats
 
-from vsreplay.geometry.homography import apply_homography
+from vsreplay.geometry.homography import apply_homography, homography_from_points
 
 
 @dataclass(frozen=True)
@@ -38,8 +38,8 @@ class AppearanceTemplate:
 
     Attributes
     ----------
-    T : ndarray, shape (3, 3)
-        Template px -> reference px (a scale and a shift).
+    T, T_inv : ndarray, shape (3, 3)
+        Template px -> reference px (a scale and a shift), and back.
     ref : ndarray, shape (h, w), float32
         The first image in reference px, gain-normalised (zero mean, unit std in the mask).
     ref_u8 : ndarray, shape (h, w), uint8
@@ -55,6 +55,7 @@ class AppearanceTemplate:
     """
 
     T: np.ndarray
+    T_inv: np.ndarray
     ref: np.ndarray
     ref_u8: np.ndarray
     centres: np.ndarray
@@ -120,8 +121,8 @@ def appearance_template(gray, outline_px, noise_sigma, long_px=160.0, pad_px=8):
     if len(centres) < 6:
         return None
     ref_u8, norm = _normalised(ref, mask)
-    return AppearanceTemplate(T, norm, ref_u8, np.array(centres, np.float32), outline, s,
-                              mask)
+    return AppearanceTemplate(T, np.linalg.inv(T), norm, ref_u8,
+                              np.array(centres, np.float32), outline, s, mask)
 
 
 def _self_similar(ref, x, y, half, reach, ncc_max=0.8):
@@ -169,17 +170,24 @@ def appearance_shift(tmpl, gray, H, min_ncc=0.7):
     found : ndarray, shape (K,), bool
         Found (the flow converged, its window inside the image, the NCC high enough).
     """
+    return _shift(tmpl, gray, H, min_ncc)[:2]
+
+
+def _shift(tmpl, gray, H, min_ncc):
+    """:func:`appearance_shift`, and the warp's scale (reference px per image px)."""
     h, w = tmpl.ref.shape
-    to_image = H @ np.linalg.inv(tmpl.T)  # reference px -> image px
+    to_image = H @ tmpl.T_inv  # reference px -> image px
     M = np.linalg.inv(to_image)
-    cur = _to_reference(gray, M, (w, h), _local_scale(M, to_image, 0.5 * w, 0.5 * h))
+    scale = _local_scale(M, to_image, 0.5 * w, 0.5 * h)
+    cur = _to_reference(gray, M, (w, h), scale)
     cur_u8, cur_n = _normalised(cur, tmpl.mask)
     p1, st, _ = cv2.calcOpticalFlowPyrLK(
         tmpl.ref_u8, cur_u8, tmpl.centres.reshape(-1, 1, 2), None,
         winSize=(CELL_PX + 1, CELL_PX + 1), maxLevel=1,
         criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01))
-    return _verify(tmpl.ref, cur_n, tmpl.centres, p1.reshape(-1, 2), st.ravel(), to_image,
-                   gray.shape[1], gray.shape[0], CELL_PX, min_ncc)
+    shift, found = _verify(tmpl.ref, cur_n, tmpl.centres, p1.reshape(-1, 2), st.ravel(),
+                           to_image, gray.shape[1], gray.shape[0], CELL_PX, min_ncc)
+    return shift, found, scale
 
 
 @numba.njit(cache=True)
@@ -294,20 +302,45 @@ def implied_homography(tmpl, H, shift, found, min_cells=8, ransac_px=1.0):
     src = tmpl.centres[found].astype(np.float64)
     dst = src + shift[found]
     need = max(min_cells, 0.5 * len(src))
-    G, inl = cv2.findHomography(src, dst, cv2.RANSAC, ransac_px, maxIters=200,
-                                confidence=0.995)
-    if G is None or inl is None or int(inl.sum()) < need:
+    G = _fit(cv2.findHomography, src, dst, ransac_px, need)
+    A = _fit(cv2.estimateAffine2D, src, dst, ransac_px, need)
+    if G is None or A is None:
         return None, 0.0
-    A, inl_a = cv2.estimateAffine2D(src, dst, method=cv2.RANSAC,
-                                    ransacReprojThreshold=ransac_px, maxIters=200,
-                                    confidence=0.995)
-    if A is None or int(inl_a.sum()) < need:
-        return None, 0.0
-    T_inv = np.linalg.inv(tmpl.T)
-    to_h = H @ T_inv
+    to_h = H @ tmpl.T_inv
     H_true = to_h @ G @ tmpl.T
-    H_affine = to_h @ np.vstack([A, [0.0, 0.0, 1.0]]) @ tmpl.T
+    H_affine = to_h @ A @ tmpl.T
     return H_true / H_true[2, 2], outline_rms(H, H_affine, tmpl.outline)
+
+
+def _fit(estimate, src, dst, ransac_px, need):
+    """A homography or affine map (3, 3) of ``src`` to ``dst`` (K, 2) by ``estimate``
+    (cv2.findHomography or cv2.estimateAffine2D): least squares when 90 % of the points
+    are then within ``ransac_px`` (the usual case: no cell on a wrong match), else
+    RANSAC; None when fewer than ``need`` points agree."""
+    affine = estimate is cv2.estimateAffine2D
+    if affine:  # OpenCV's has no least-squares method
+        X = np.column_stack([src, np.ones(len(src))])
+        M = np.vstack([np.linalg.lstsq(X, dst, rcond=None)[0].T, [0.0, 0.0, 1.0]])
+    else:
+        M = homography_from_points(src, dst)  # DLT: OpenCV's adds a refinement
+    if np.all(np.isfinite(M)):
+        ok = np.hypot(*(_apply(M, src) - dst).T) <= ransac_px
+        if ok.mean() >= 0.9 and ok.sum() >= need:
+            return M
+    if affine:
+        M, inl = estimate(src, dst, method=cv2.RANSAC, ransacReprojThreshold=ransac_px,
+                          maxIters=200, confidence=0.995)
+    else:
+        M, inl = estimate(src, dst, cv2.RANSAC, ransac_px, maxIters=200, confidence=0.995)
+    if M is None or inl is None or int(inl.sum()) < need:
+        return None
+    return np.vstack([M, [0.0, 0.0, 1.0]]) if affine else M
+
+
+def _apply(M, p):
+    q = p @ M[:2, :2].T + M[:2, 2]
+    w = p @ M[2, :2] + M[2, 2]
+    return q / w[:, None]
 
 
 def appearance_check(tmpl, gray, H, min_ncc=0.7, min_cells=8, fire_px=3.0):
@@ -315,19 +348,17 @@ def appearance_check(tmpl, gray, H, min_ncc=0.7, min_cells=8, fire_px=3.0):
 
     ``H_true`` (3, 3) is where the cells put the template (:func:`implied_homography`),
     or None when too few cells were found to say (occluded, out of view, a plain target)
-    or when none moved by a third of ``fire_px`` (image px; its outline cannot then be
-    ``fire_px`` away, and no fit is needed); ``rms_px`` the RMS distance from ``H``'s
+    or when half of them moved by less than a third of ``fire_px`` (image px: a slid
+    side moves most cells by more, and no fit is needed); ``rms_px`` the RMS distance from ``H``'s
     outline of the one it implies, the smaller of the homography's and the affine map's
     (0 without ``H_true``); ``found`` the number of cells found.
     """
-    shift, found = appearance_shift(tmpl, gray, H, min_ncc)
+    shift, found, scale = _shift(tmpl, gray, H, min_ncc)
     n = int(found.sum())
     if n < min_cells:
         return None, 0.0, n
-    h, w = tmpl.ref.shape
-    to_image = H @ np.linalg.inv(tmpl.T)
-    scale = _local_scale(np.linalg.inv(to_image), to_image, 0.5 * w, 0.5 * h)
-    if np.max(np.hypot(shift[found, 0], shift[found, 1])) / scale < fire_px / 3.0:
+    moved = np.hypot(shift[found, 0], shift[found, 1]) / scale  # image px
+    if np.median(moved) < fire_px / 3.0:
         return None, 0.0, n
     H_true, rms_affine = implied_homography(tmpl, H, shift, found, min_cells)
     if H_true is None:
