@@ -214,3 +214,29 @@ def test_the_lost_reason_crosses_trax_as_a_property():
     assert _reason_text("edges\nand more") == "edges"
     assert _reason_text("a\x07b" + "x" * 60) == "ab" + "x" * 38
     assert _reason_text("") is None and _reason_text(None) is None
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("integrity_fire_px", 0.0, "integrity_fire_px: expected px > 0, got 0.0"),
+    ("integrity_min_ncc", 1.0, "integrity_min_ncc: expected an NCC in (-1, 1), got 1.0"),
+    ("integrity_min_cells", 3, "integrity_min_cells: expected an integer >= 6"),
+    ("integrity_nis_window", 0, "integrity_nis_window: expected an integer >= 1 (frames)"),
+    ("integrity_nis_alpha", 1.5, "integrity_nis_alpha: expected a probability in (0, 1)"),
+])
+def test_the_integrity_settings_are_checked(field, value, message):
+    from vsreplay.replay.shape_config import ShapeTrackerConfig
+
+    with pytest.raises(ValueError) as err:
+        ShapeTrackerConfig(**{field: value})
+    assert message in str(err.value)
+
+
+def test_a_bad_integrity_option_is_exit_2_naming_it(small_book, tmp_path, capsys):
+    from vsreplay.cli import main
+
+    out = tmp_path / "runs"
+    assert main(["score", str(small_book), "--tracker", "seed?integrity_fire_px=-1",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "integrity_fire_px: expected px > 0, got -1" in err
+    assert not out.exists()

@@ -111,6 +111,26 @@ class ShapeTrackerConfig:
                 "tolerance > 0 and ratios min < 1 < max, got "
                 f"{self.colour_chroma_tol!r}, {self.colour_ratio_min!r}, "
                 f"{self.colour_ratio_max!r}")
+        self._check_integrity()
+
+    def _check_integrity(self):
+        """The integrity tests' fields: a distance, a correlation, counts and a rate."""
+        checks = (
+            ("integrity_fire_px", self.integrity_fire_px, self.integrity_fire_px > 0,
+             "px > 0"),
+            ("integrity_min_ncc", self.integrity_min_ncc, -1 < self.integrity_min_ncc < 1,
+             "an NCC in (-1, 1)"),
+            ("integrity_min_cells", self.integrity_min_cells,
+             isinstance(self.integrity_min_cells, int) and self.integrity_min_cells >= 6,
+             "an integer >= 6 (a homography's fit needs a margin over its 4 points)"),
+            ("integrity_nis_window", self.integrity_nis_window,
+             isinstance(self.integrity_nis_window, int) and self.integrity_nis_window >= 1,
+             "an integer >= 1 (frames)"),
+            ("integrity_nis_alpha", self.integrity_nis_alpha,
+             0 < self.integrity_nis_alpha < 1, "a probability in (0, 1)"))
+        for name, value, ok, expected in checks:
+            if not ok:
+                raise ValueError(f"{name}: expected {expected}, got {value!r}")
 
     def for_width(self, width_px):
         """This configuration for images ``width_px`` wide: the motion and reach
