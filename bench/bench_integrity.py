@@ -86,7 +86,7 @@ def run_line(name, size, way, df, summary):
         "first_bad": first_frame(df["corner_rms_px"].to_numpy() > BAD_PX)
         if "corner_rms_px" in df else None,
         "first_fire": first_frame(df["lost_reason"].to_numpy() == "appearance"),
-        "false_fire": false_fires(df, n),
+        "false_fire": false_fires(df, n) if way.startswith("report") else None,
         "ms": None if cost is None or cost.isna().all() else round(float(cost.median()), 3),
     }
 
@@ -129,8 +129,8 @@ def write(rows, frames, out_dir):
                "Longest run tracking above 5 px: consecutive frames reported tracking with "
                "the corner RMS error above 5 px (the acceptance: at most 3).",
                "Fired while right: frames the appearance test fired although the truth's "
-               "corner RMS was below 2 px (without corners: contour error below 1 px); on "
-               "the report-only rows the contour is the one the test judged."],
+               "corner RMS was below 2 px (without corners: contour error below 1 px), on "
+               "the report-only rows (whose contour is the one the test judged)."],
         out_dir=out_dir)
 
 

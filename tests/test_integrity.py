@@ -68,7 +68,7 @@ def test_the_right_homography_passes_and_a_plain_target_abstains(page):
     frame = _warp(img, TRUE_H)
     H_true, rms, found = integrity.appearance_check(tmpl, frame, TRUE_H)
     assert found >= 0.9 * len(tmpl.centres)
-    assert H_true is None and rms == 0.0  # no cell moved by a third of 3 px
+    assert H_true is None and rms == 0.0  # most cells moved by less than a third of 4 px
     flat = np.full_like(img, 128)
     assert integrity.appearance_template(flat, _outline(), 1.0) is None
 

@@ -81,7 +81,7 @@ def appearance_template(gray, outline_px, noise_sigma, long_px=160.0, pad_px=8):
         The image's noise, gray levels: a cell is textured when its spread is above 4
         times it (and 3 levels).
     long_px : float
-        The template's longer side in reference px (at most 1 px per image px).
+        The template's longer side in reference px (at most 2 px per image px).
     pad_px : int
         Margin of the reference around the template, reference px.
 
@@ -92,7 +92,8 @@ def appearance_template(gray, outline_px, noise_sigma, long_px=160.0, pad_px=8):
     """
     outline = np.asarray(outline_px, dtype=np.float64)
     lo, hi = outline.min(axis=0), outline.max(axis=0)
-    s = min(1.0, long_px / max(float(np.max(hi - lo)), 1.0))
+    # a small template is upsampled (up to 2x): cells of 16 px need a template of 80 px
+    s = min(2.0, long_px / max(float(np.max(hi - lo)), 1.0))
     T = np.array([[s, 0.0, pad_px - s * lo[0]], [0.0, s, pad_px - s * lo[1]], [0, 0, 1.0]])
     w, h = (np.ceil(s * (hi - lo)).astype(int) + 2 * pad_px + 1)
     ref = _to_reference(gray, T, (w, h), s)
@@ -142,13 +143,36 @@ def _to_reference(gray, M, size, scale):
     """``gray`` mapped by ``M`` (image px -> reference px, its scale ``scale`` reference px
     per image px) into an image of ``size`` (w, h), float32; downscaled images are
     blurred first by halving (cv2.pyrDown) so that the warp does not alias."""
-    src = gray
-    while scale <= 0.5 and min(src.shape[:2]) > 32:
+    levels = 0
+    while scale * 2.0 ** levels <= 0.5:
+        levels += 1
+    src, M = _crop(gray, M, size, 4 * 2 ** levels)
+    for _ in range(levels):
+        if min(src.shape[:2]) <= 32:
+            break
         src = cv2.pyrDown(src)
         M = M @ np.diag([2.0, 2.0, 1.0])
-        scale *= 2.0
     return cv2.warpPerspective(src, M, size, flags=cv2.INTER_LINEAR,
                                borderMode=cv2.BORDER_REPLICATE).astype(np.float32)
+
+
+def _crop(gray, M, size, margin):
+    """The part of ``gray`` the reference image of ``size`` (w, h) reads through ``M``
+    (image px -> reference px), ``margin`` px wider (the pyramid's and the bilinear
+    reads' reach), and ``M`` for it: the pyramid and the warp then cost in proportion to
+    the target's area, not the image's."""
+    w, h = size
+    corners = np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]])
+    at = apply_homography(np.linalg.inv(M), corners)
+    gh, gw = gray.shape[:2]
+    if not np.all(np.isfinite(at)):
+        return gray, M
+    x0, y0 = np.clip(np.floor(at.min(axis=0) - margin), 0, [gw - 1, gh - 1]).astype(int)
+    x1, y1 = np.clip(np.ceil(at.max(axis=0) + margin) + 1, 1, [gw, gh]).astype(int)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return gray, M
+    shift = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
+    return gray[y0:y1, x0:x1], M @ shift
 
 
 def appearance_shift(tmpl, gray, H, min_ncc=0.7):
@@ -343,7 +367,7 @@ def _apply(M, p):
     return q / w[:, None]
 
 
-def appearance_check(tmpl, gray, H, min_ncc=0.7, min_cells=8, fire_px=3.0):
+def appearance_check(tmpl, gray, H, min_ncc=0.7, min_cells=8, fire_px=4.0):
     """The appearance test of one frame: ``(H_true, rms_px, found)``.
 
     ``H_true`` (3, 3) is where the cells put the template (:func:`implied_homography`),

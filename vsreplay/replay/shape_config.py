@@ -79,7 +79,7 @@ class ShapeTrackerConfig:
     # image warped back by the homography; "lost" when the outline they imply is more than
     # integrity_fire_px (RMS) from the tracker's (then the tracker moves there)
     integrity: bool = True
-    integrity_fire_px: float = 3.0
+    integrity_fire_px: float = 4.0
     integrity_min_ncc: float = 0.7
     integrity_min_cells: int = 8
     integrity_relocate: bool = True
