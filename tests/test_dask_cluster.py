@@ -168,8 +168,9 @@ def test_a_killed_client_s_sweep_resumes_reusing_the_finished_units(spec_and_loc
                                 stderr=subprocess.DEVNULL)
         runs = out / "units" / "runs"
         deadline = time.monotonic() + 180
+        # a finished unit: its digest is written last (a folder without one is recomputed)
         while time.monotonic() < deadline and not (runs.is_dir() and any(
-                not p.name.startswith(".") for p in runs.iterdir())):
+                runs.glob(".*.digest.json"))):
             time.sleep(0.05)
         proc.send_signal(how)
         proc.wait(60)
