@@ -189,9 +189,10 @@ class _ImageMotion:
         check_px = c.coarse_check_px if check_px is None else check_px
         if np.max(np.abs(z - self.kf.x[:2])) > check_px:
             if baseline is None:
-                at_moved, baseline = self._edge_support(gray, x_prev, moved, self.kf.x[:6])
+                at_moved, baseline = self._edge_support_compiled(gray, x_prev, moved,
+                                                                     self.kf.x[:6])
             else:
-                (at_moved,) = self._edge_support(gray, x_prev, moved)
+                (at_moved,) = self._edge_support_compiled(gray, x_prev, moved)
             if at_moved < baseline:
                 return False
         H = np.zeros((2, 12))
@@ -210,7 +211,7 @@ class _ImageMotion:
         points_state = self.kf.x, self.kf.P
         self.kf.x, self.kf.P = (a.copy() for a in predicted)
         if self._coarse_update(gray, x_prev, int(measured[2].sum()) + 1, check_px=0.0):
-            return self._measure(gray, x_prev)
+            return self._measure_compiled(gray, x_prev)
         self.kf.x, self.kf.P = points_state
         return measured
 
@@ -218,7 +219,8 @@ class _ImageMotion:
         """For each shape vector in ``shapes`` (6,), the number of its contour's normals
         (the last remainder carried) that find an edge of the target's polarity and
         profile within ``match_half_length_px`` (one search over all their lines; on a
-        plain target, only edges with its colour inside count, as in the measurement)."""
+        plain target, only edges with its colour inside count, as in the measurement).
+        The reference of ``_edge_support_compiled``, which the tracker runs."""
         pts = [self._contour(X, x_prev)[0] for X in shapes]
         n = len(shapes)
         points = np.vstack(pts)

@@ -69,7 +69,7 @@ from vsreplay.geometry.homography import (
     homography_from_points,
 )
 from vsreplay.geometry.polygon import resample_closed
-from vsreplay.replay import bspline, colour, integrity, kalman, match_loop, robust
+from vsreplay.replay import bspline, colour, integrity, kalman, match_loop, measure_kernel, robust
 from vsreplay.replay.api import LOST, TRACKING, TrackStep, to_gray
 from vsreplay.replay.edges import EdgeSearch
 from vsreplay.replay.shape_config import ShapeTrackerConfig
@@ -276,7 +276,7 @@ class ShapeTracker(_ImageMotion):
             self._coarse_update(gray, x_prev)
         t1 = time.perf_counter()
         timings["predict_ms"] = 1e3 * (t1 - t0)
-        z, H, valid, edges = self._measure(gray, x_prev)
+        z, H, valid, edges = self._measure_compiled(gray, x_prev)
         if by_prediction is not None and self.cfg.coarse_motion \
                 and valid.sum() < self.cfg.coarse_recheck_fraction * self._support:
             z, H, valid, edges = self._recheck_motion(gray, x_prev, by_prediction,
@@ -398,10 +398,21 @@ class ShapeTracker(_ImageMotion):
         carried = self.residual @ (A @ _inv2(A0)).T
         return self.centred @ A.T + self.centre + t + carried, carried
 
+    def _measure_compiled(self, gray, x_prev):
+        """:meth:`_measure` in one compiled call (:func:`measure_kernel.measure`; the same
+        numbers): what the tracker runs."""
+        return measure_kernel.measure(self, gray, x_prev)
+
+    def _edge_support_compiled(self, gray, x_prev, *shapes):
+        """:meth:`_edge_support` in one compiled call (:func:`measure_kernel.edge_support`;
+        the same counts): what the tracker runs."""
+        return measure_kernel.edge_support(self, gray, x_prev, *shapes)
+
     def _measure(self, gray, x_prev):
         """Edge measurements along the normals of the predicted contour: ``(z (M,),
         H (M, 12), valid (M,), edges (M, 2) px)``, ``edges`` the found edge points (NaN
-        where none is valid)."""
+        where none is valid). The reference of :meth:`_measure_compiled`, which the
+        tracker runs."""
         c = self.cfg
         predicted, carried = self._contour(self.kf.x[:6], x_prev)
         normals = self._normals(predicted)
