@@ -345,9 +345,13 @@ class ShapeTracker(_ImageMotion):
         """Start again from homography ``H`` (3, 3): the filter's shape vector and the
         perspective remainder from its contour, and new interior points found through it
         (the old ones' template coordinates came through the wrong homographies; without
-        points the edges that drew the contour away would draw it back)."""
+        points the edges that drew the contour away would draw it back). The filter's
+        last shape moves by the same jump: its velocity is kept, not made of the jump
+        (the AR(2) prediction would repeat it next frame)."""
         self.H = H
+        before = self.kf.x[:6].copy()
         self._reset_state(apply_homography(H, self.template))
+        self.kf.x[6:] += self.kf.x[:6] - before
         self._H_seen, self._seen_all = H, False
         self.pt_cur, self.pt_template = np.zeros((0, 2)), np.zeros((0, 2))
         if self.cfg.points:
