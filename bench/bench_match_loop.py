@@ -88,7 +88,7 @@ def run(ds, rounds):
         iterations.append(out[1])
         return out
 
-    tracker._match = timed
+    tracker._match_compiled = timed  # the tracker's call; the reference runs inside
     for frame in ds.frames():
         if frame.index == 0:
             tracker.init(frame.image, uv[0])

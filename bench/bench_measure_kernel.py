@@ -17,47 +17,12 @@ Usage: .venv/bin/python bench/bench_measure_kernel.py [--scenario NAME ...] [--f
 
 import argparse
 import tempfile
-import time
-from pathlib import Path
 
 import numpy as np
+from bench_match_loop import SCENARIOS, dataset, time_pair
 
-from vsreplay.dataset import open_dataset
 from vsreplay.replay import measure_kernel as mk
 from vsreplay.replay.shape_tracker import seed_tracker
-from vsreplay.synth.generate import generate, with_image_size
-from vsreplay.synth.scenarios import load_scenario
-from vsreplay.synth.spec import parse_spec
-
-SCENARIOS = ("book-clean", "card-plain-occlusion", "disc-on-box")
-
-
-def dataset(name, frames, root):
-    """Scenario ``name`` at 320x240 with ``frames`` frames, rendered under ``root``."""
-    spec, path = load_scenario(name)
-    spec = with_image_size(spec, 320, 240)
-    spec = parse_spec({**spec.resolved(), "frames": frames}, spec.name)
-    return open_dataset(generate(spec, Path(root) / name, base_dir=path.parent))
-
-
-def _seconds(fn):
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
-
-
-def time_pair(a, b, rounds):
-    """Median seconds of ``a()`` and of ``b()`` over ``rounds`` rounds, the order
-    alternating from round to round."""
-    ta, tb = [], []
-    for r in range(rounds):
-        if r % 2:
-            tb.append(_seconds(b))
-            ta.append(_seconds(a))
-        else:
-            ta.append(_seconds(a))
-            tb.append(_seconds(b))
-    return float(np.median(ta)), float(np.median(tb))
 
 
 def _keeping_gain(tracker, fn):
@@ -98,8 +63,9 @@ def run(ds, rounds):
         shapes_n.append(len(shapes))
         return support(gray, x_prev, *shapes)
 
-    tracker._measure = timed_measure
-    tracker._edge_support = timed_support
+    # the tracker's calls; the Python references run inside them
+    tracker._measure_compiled = timed_measure
+    tracker._edge_support_compiled = timed_support
     for frame in ds.frames():
         if frame.index == 0:
             tracker.init(frame.image, uv[0])

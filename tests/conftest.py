@@ -3,7 +3,7 @@
 import shutil
 
 import pytest
-from helpers import make_dataset
+from helpers import KERNEL_FRAMES, KERNEL_SCENARIOS, make_dataset
 
 
 @pytest.fixture(scope="session")
@@ -12,6 +12,25 @@ def small_book(tmp_path_factory):
     root = tmp_path_factory.mktemp("small_book")
     return make_dataset(root, "book-clean", ["frames=5", "camera.width=320", "camera.height=240",
                                              "camera.fx=300.0", "camera.fy=300.0"])
+
+
+@pytest.fixture(scope="session")
+def kernel_datasets(tmp_path_factory):
+    """KERNEL_SCENARIOS at 320x240, KERNEL_FRAMES frames each (read-only!): name ->
+    Dataset; the compiled stages' tests (test_match_loop, test_measure_kernel) share them."""
+    from vsreplay.dataset import open_dataset
+    from vsreplay.synth.generate import generate, with_image_size
+    from vsreplay.synth.scenarios import load_scenario
+    from vsreplay.synth.spec import parse_spec
+
+    root = tmp_path_factory.mktemp("kernel_datasets")
+    out = {}
+    for name in KERNEL_SCENARIOS:
+        spec, path = load_scenario(name)
+        spec = with_image_size(spec, 320, 240)
+        spec = parse_spec({**spec.resolved(), "frames": KERNEL_FRAMES}, spec.name)
+        out[name] = open_dataset(generate(spec, root / name, base_dir=path.parent))
+    return out
 
 
 @pytest.fixture

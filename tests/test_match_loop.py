@@ -4,33 +4,22 @@ its compiled constrained step and homography helpers against their NumPy referen
 
 import numpy as np
 import pytest
+from helpers import KERNEL_FRAMES, KERNEL_SCENARIOS
 
-from vsreplay.dataset import open_dataset
 from vsreplay.geometry.homography import apply_homography, hartley_normalizer
 from vsreplay.replay import match_loop as ml
 from vsreplay.replay import robust
 from vsreplay.replay.shape_tracker import seed_tracker
-from vsreplay.synth.generate import generate, with_image_size
-from vsreplay.synth.scenarios import load_scenario
-from vsreplay.synth.spec import parse_spec
 
-SCENARIOS = ("book-clean", "card-plain-occlusion", "disc-on-box")
-FRAMES = 25
+SCENARIOS, FRAMES = KERNEL_SCENARIOS, KERNEL_FRAMES
 REL = 1e-9  # relative tolerance of matrices (H0, Hn, A, b)
 PX = 1e-9  # px, of the mapped template
 
 
 @pytest.fixture(scope="module")
-def datasets(tmp_path_factory):
-    """The three scenarios at 320x240, FRAMES frames each: name -> Dataset."""
-    root = tmp_path_factory.mktemp("match_loop")
-    out = {}
-    for name in SCENARIOS:
-        spec, path = load_scenario(name)
-        spec = with_image_size(spec, 320, 240)
-        spec = parse_spec({**spec.resolved(), "frames": FRAMES}, spec.name)
-        out[name] = open_dataset(generate(spec, root / name, base_dir=path.parent))
-    return out
+def datasets(kernel_datasets):
+    """The three scenarios at 320x240, FRAMES frames each: name -> Dataset (conftest's)."""
+    return kernel_datasets
 
 
 class _Recorder:

@@ -5,32 +5,21 @@ its small kernels (contour, colour match, median) against their NumPy references
 
 import numpy as np
 import pytest
+from helpers import KERNEL_FRAMES, KERNEL_SCENARIOS
 
-from vsreplay.dataset import open_dataset
 from vsreplay.replay import colour
 from vsreplay.replay import measure_kernel as mk
 from vsreplay.replay.shape_tracker import seed_tracker
-from vsreplay.synth.generate import generate, with_image_size
-from vsreplay.synth.scenarios import load_scenario
-from vsreplay.synth.spec import parse_spec
 
-SCENARIOS = ("book-clean", "card-plain-occlusion", "disc-on-box")
-FRAMES = 25
+SCENARIOS, FRAMES = KERNEL_SCENARIOS, KERNEL_FRAMES
 PX = 1e-9  # px, of z and the edge points (and of H's entries)
 GAIN = 1e-12  # of the re-estimated gains
 
 
 @pytest.fixture(scope="module")
-def datasets(tmp_path_factory):
-    """The three scenarios at 320x240, FRAMES frames each: name -> Dataset."""
-    root = tmp_path_factory.mktemp("measure_kernel")
-    out = {}
-    for name in SCENARIOS:
-        spec, path = load_scenario(name)
-        spec = with_image_size(spec, 320, 240)
-        spec = parse_spec({**spec.resolved(), "frames": FRAMES}, spec.name)
-        out[name] = open_dataset(generate(spec, root / name, base_dir=path.parent))
-    return out
+def datasets(kernel_datasets):
+    """The three scenarios at 320x240, FRAMES frames each: name -> Dataset (conftest's)."""
+    return kernel_datasets
 
 
 def _max_abs(a, b):

@@ -326,8 +326,10 @@ def implied_homography(tmpl, H, shift, found, min_cells=8, ransac_px=1.0):
     src = tmpl.centres[found].astype(np.float64)
     dst = src + shift[found]
     need = max(min_cells, 0.5 * len(src))
-    G = _fit(cv2.findHomography, src, dst, ransac_px, need)
-    A = _fit(cv2.estimateAffine2D, src, dst, ransac_px, need)
+    # DLT least squares (OpenCV's adds a refinement), and a plain affine one (OpenCV's
+    # estimateAffine2D has no least-squares method)
+    G = _fit(homography_from_points, _ransac_homography, src, dst, ransac_px, need)
+    A = _fit(_least_squares_affine, _ransac_affine, src, dst, ransac_px, need)
     if G is None or A is None:
         return None, 0.0
     to_h = H @ tmpl.T_inv
@@ -336,35 +338,38 @@ def implied_homography(tmpl, H, shift, found, min_cells=8, ransac_px=1.0):
     return H_true / H_true[2, 2], outline_rms(H, H_affine, tmpl.outline)
 
 
-def _fit(estimate, src, dst, ransac_px, need):
-    """A homography or affine map (3, 3) of ``src`` to ``dst`` (K, 2) by ``estimate``
-    (cv2.findHomography or cv2.estimateAffine2D): least squares when 90 % of the points
-    are then within ``ransac_px`` (the usual case: no cell on a wrong match), else
-    RANSAC; None when fewer than ``need`` points agree."""
-    affine = estimate is cv2.estimateAffine2D
-    if affine:  # OpenCV's has no least-squares method
-        X = np.column_stack([src, np.ones(len(src))])
-        M = np.vstack([np.linalg.lstsq(X, dst, rcond=None)[0].T, [0.0, 0.0, 1.0]])
-    else:
-        M = homography_from_points(src, dst)  # DLT: OpenCV's adds a refinement
+def _least_squares_affine(src, dst):
+    """The affine map (3, 3) fitting ``src`` to ``dst`` (K, 2) in least squares."""
+    X = np.column_stack([src, np.ones(len(src))])
+    return np.vstack([np.linalg.lstsq(X, dst, rcond=None)[0].T, [0.0, 0.0, 1.0]])
+
+
+def _ransac_homography(src, dst, ransac_px):
+    return cv2.findHomography(src, dst, cv2.RANSAC, ransac_px, maxIters=200,
+                              confidence=0.995)
+
+
+def _ransac_affine(src, dst, ransac_px):
+    A, inl = cv2.estimateAffine2D(src, dst, method=cv2.RANSAC,
+                                  ransacReprojThreshold=ransac_px, maxIters=200,
+                                  confidence=0.995)
+    return (None, None) if A is None else (np.vstack([A, [0.0, 0.0, 1.0]]), inl)
+
+
+def _fit(least_squares, ransac, src, dst, ransac_px, need):
+    """A map (3, 3) of ``src`` to ``dst`` (K, 2): ``least_squares(src, dst)`` when 90 % of
+    the points are then within ``ransac_px`` (the usual case: no cell on a wrong match),
+    else ``ransac(src, dst, ransac_px) -> (map, inlier mask)``; None when fewer than
+    ``need`` points agree."""
+    M = least_squares(src, dst)
     if np.all(np.isfinite(M)):
-        ok = np.hypot(*(_apply(M, src) - dst).T) <= ransac_px
+        ok = np.hypot(*(apply_homography(M, src) - dst).T) <= ransac_px
         if ok.mean() >= 0.9 and ok.sum() >= need:
             return M
-    if affine:
-        M, inl = estimate(src, dst, method=cv2.RANSAC, ransacReprojThreshold=ransac_px,
-                          maxIters=200, confidence=0.995)
-    else:
-        M, inl = estimate(src, dst, cv2.RANSAC, ransac_px, maxIters=200, confidence=0.995)
+    M, inl = ransac(src, dst, ransac_px)
     if M is None or inl is None or int(inl.sum()) < need:
         return None
-    return np.vstack([M, [0.0, 0.0, 1.0]]) if affine else M
-
-
-def _apply(M, p):
-    q = p @ M[:2, :2].T + M[:2, 2]
-    w = p @ M[2, :2] + M[2, 2]
-    return q / w[:, None]
+    return M
 
 
 def appearance_check(tmpl, gray, H, min_ncc=0.7, min_cells=8, fire_px=4.0):

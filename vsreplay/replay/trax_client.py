@@ -562,8 +562,6 @@ def _float(text):
 def _reason_text(text, limit=40):
     """A TraX tracker's ``lost_reason`` property as one line of at most ``limit``
     printable characters, or None."""
-    if text is None:
-        return None
-    line = "".join(ch for ch in str(text).splitlines()[0] if ch.isprintable()) \
-        if str(text).strip() else ""
+    lines = str(text).splitlines() if text is not None else []
+    line = "".join(ch for ch in lines[0] if ch.isprintable()) if lines else ""
     return line[:limit] or None
