@@ -226,6 +226,31 @@ def test_compiled_edge_search_equals_the_numpy_reference(small_book, options):
     np.testing.assert_allclose(got_s, ref_s, atol=1e-9, rtol=0)  # gray levels
 
 
+def test_blocked_filter_sums_each_output_in_tap_order_to_the_bit():
+    """The edge filter sums eight (four, one) outputs at a time: each must still be the
+    plain left-to-right sum of its taps, border replicated, for any row length, tap
+    count and output range (lo, hi) -- exact equality, not a tolerance."""
+    from vsreplay.replay.edges import _filter_row, dog_kernel
+
+    rng = np.random.default_rng(11)
+    for trial in range(400):
+        m = int(rng.integers(1, 70))
+        taps = dog_kernel(1.2, 0.5) if trial % 2 else rng.normal(size=int(rng.choice([1, 3, 9])))
+        prof = rng.normal(size=m) * 100.0
+        lo = int(rng.integers(0, m))
+        hi = int(rng.integers(lo, m))
+        out = np.full(m, 7.0)
+        _filter_row(prof, taps, out, lo, hi)
+        pad = len(taps) // 2
+        for j in range(m):
+            want = 7.0  # outside [lo, hi]: untouched
+            if lo <= j <= hi:
+                want = 0.0
+                for q, tq in enumerate(taps):
+                    want += tq * prof[min(max(j + q - pad, 0), m - 1)]
+            assert out[j] == want, (trial, j)
+
+
 def test_compiled_line_sampling_equals_scipy(small_book):
     import edge_reference
 

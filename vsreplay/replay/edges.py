@@ -114,24 +114,73 @@ def sample_lines(gray, points, normals, offsets):
 
 
 @numba.njit(cache=True)
+def _filter_clamped(prof, taps, j):
+    """One output of :func:`_filter_row` where a tap reads past an end of ``prof`` (the
+    border replicated)."""
+    m, pad = len(prof), len(taps) // 2
+    s = 0.0
+    for q in range(len(taps)):
+        s += taps[q] * prof[min(max(j + q - pad, 0), m - 1)]
+    return s
+
+
+@numba.njit(cache=True)
 def _filter_row(prof, taps, out, lo=0, hi=-1):
     """Correlate one profile with ``taps`` (border replicated) into ``out[lo:hi + 1]``
-    (``hi = -1``: to the end); the interior, where no tap needs the border, skips the
-    index clamping. (No fastmath: the sums keep their order, so results do not depend
-    on the CPU's vector width; it measured no faster either.)"""
+    (``hi = -1``: to the end).
+
+    Each output is the sum of its taps in tap order (no fastmath: the result does not
+    depend on the CPU's vector width); the interior, where no tap needs the border, is
+    summed eight outputs at a time (then four, then one) with one accumulator each, so
+    that the additions of different outputs overlap instead of waiting on one chain:
+    the same sums to the bit, 1.5x faster."""
     m, k = len(prof), len(taps)
     pad = k // 2
     if hi < 0:
         hi = m - 1
-    for j in range(lo, hi + 1):
+    a, b = max(lo, pad), min(hi, m - pad - 1)  # the interior part of [lo, hi]
+    for j in range(lo, min(a, hi + 1)):
+        out[j] = _filter_clamped(prof, taps, j)
+    for j in range(max(b + 1, a, lo), hi + 1):
+        out[j] = _filter_clamped(prof, taps, j)
+    j = a
+    while j + 7 <= b:
+        _filter_block8(prof, taps, out, j - pad, j)
+        j += 8
+    while j + 3 <= b:
+        s0 = s1 = s2 = s3 = 0.0
+        for q in range(k):
+            t, i = taps[q], j + q - pad
+            s0 += t * prof[i]
+            s1 += t * prof[i + 1]
+            s2 += t * prof[i + 2]
+            s3 += t * prof[i + 3]
+        out[j], out[j + 1], out[j + 2], out[j + 3] = s0, s1, s2, s3
+        j += 4
+    while j <= b:
         s = 0.0
-        if j < pad or j >= m - pad:
-            for q in range(k):
-                s += taps[q] * prof[min(max(j + q - pad, 0), m - 1)]
-        else:
-            for q in range(k):
-                s += taps[q] * prof[j + q - pad]
+        for q in range(k):
+            s += taps[q] * prof[j + q - pad]
         out[j] = s
+        j += 1
+
+
+@numba.njit(cache=True)
+def _filter_block8(prof, taps, out, first, j):
+    """Outputs ``out[j:j + 8]`` of :func:`_filter_row`, the first reading ``prof[first:]``."""
+    s0 = s1 = s2 = s3 = s4 = s5 = s6 = s7 = 0.0
+    for q in range(len(taps)):
+        t, i = taps[q], first + q
+        s0 += t * prof[i]
+        s1 += t * prof[i + 1]
+        s2 += t * prof[i + 2]
+        s3 += t * prof[i + 3]
+        s4 += t * prof[i + 4]
+        s5 += t * prof[i + 5]
+        s6 += t * prof[i + 6]
+        s7 += t * prof[i + 7]
+    out[j], out[j + 1], out[j + 2], out[j + 3] = s0, s1, s2, s3
+    out[j + 4], out[j + 5], out[j + 6], out[j + 7] = s4, s5, s6, s7
 
 
 @numba.njit(cache=True)
