@@ -251,6 +251,51 @@ def test_blocked_filter_sums_each_output_in_tap_order_to_the_bit():
             assert out[j] == want, (trial, j)
 
 
+def test_compiled_point_glue_equals_its_numpy_forms():
+    """The interior points' compiled arithmetic (shape_motion's map_points,
+    affine_increment, shape_of, points_agree) gives NumPy's numbers to the bit on the
+    tracker's sizes (>= 4 points; NumPy takes another path for one row)."""
+    from vsreplay.replay import shape_motion as sm
+    from vsreplay.replay.shape_tracker import ShapeTracker
+
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        G = np.eye(3) + rng.normal(size=(3, 3)) * [[0.1, 0.1, 50], [0.1, 0.1, 50],
+                                                   [1e-4, 1e-4, 0.01]]
+        uv = rng.uniform(0, 640, size=(int(rng.integers(4, 130)), 2))  # px
+        np.testing.assert_array_equal(sm.map_points(G, uv), apply_homography(G, uv))
+        X, X0 = (rng.normal(size=6) * [20, 20, 0.1, 0.1, 0.1, 0.1] for _ in range(2))
+        tr = ShapeTracker.__new__(ShapeTracker)
+        tr.centre = rng.uniform(100, 500, 2)
+        tr._affine_fit_op = np.linalg.pinv(np.column_stack([uv - uv.mean(0),
+                                                            np.ones(len(uv))]))
+        np.testing.assert_array_equal(sm.affine_increment(X, X0, tr.centre),
+                                      tr._affine_increment(X, X0))
+        np.testing.assert_array_equal(sm.shape_of(uv + 1.5, tr._affine_fit_op, tr.centre),
+                                      tr._shape_of(uv + 1.5))
+        cur = apply_homography(G, uv) + rng.normal(size=uv.shape) * 3.0
+        err = np.linalg.norm(apply_homography(G, uv) - cur, axis=1)
+        np.testing.assert_array_equal(sm.points_agree(G, uv, cur, 3.0), err < 3.0)
+
+
+def test_flow_window_and_kept_points_by_hand():
+    """The flow's window: the points and their guesses (a shift of +10, -5 px) with a
+    4 px margin, clipped to a 100 x 80 image; the kept points back in image px."""
+    from vsreplay.replay import shape_motion as sm
+
+    pts = np.array([[2.0, 30.0], [50.5, 70.25], [90.0, 10.0]])
+    M = np.array([[1.0, 0.0, 10.0], [0.0, 1.0, -5.0], [0.0, 0.0, 1.0]])
+    p0, p1, bounds = sm.flow_window(pts, M, 4.0, 100, 80)
+    # x: min 2 - 4 -> 0 (clipped), max 100 + 4 -> 100; y: min 5 - 4 = 1, max 70.25 + 4 -> 75
+    assert bounds == (0, 1, 100, 75)
+    np.testing.assert_array_equal(p0[:, 0], (pts - [0, 1]).astype(np.float32))
+    np.testing.assert_array_equal(p1[:, 0], (pts + np.array([10.0, -6.0])).astype(np.float32))
+    tmpl = np.arange(6.0).reshape(3, 2)
+    cur, kept = sm.flow_kept(p1, np.array([True, False, True]), 0, 1, tmpl)
+    np.testing.assert_array_equal(cur, [[12.0, 25.0], [100.0, 5.0]])  # px
+    np.testing.assert_array_equal(kept, tmpl[[0, 2]])
+
+
 def test_compiled_line_sampling_equals_scipy(small_book):
     import edge_reference
 

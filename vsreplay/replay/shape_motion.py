@@ -1,10 +1,12 @@
 """The seed tracker's motion measurements beyond the paper: interior points, phase correlation."""
 
 import cv2
+import numba
 import numpy as np
 
 from vsreplay.geometry.homography import apply_homography
 from vsreplay.replay import colour, kalman
+from vsreplay.replay.measure_kernel import affine_of, inv2
 
 #: 99.9th percentile of OpenCV's corner response (cornerMinEigenVal, 3x3 block, 3x3
 #: Sobel) on pure Gaussian noise of unit standard deviation (gray levels), measured on
@@ -25,6 +27,119 @@ def noise_sigma(gray):
 # the points' homography measures the whole current shape vector X_k of the state
 # [X_k, X_k-1]
 _SHAPE_ROWS = np.hstack([np.eye(6), np.zeros((6, 6))])
+
+
+# --------------------------------------------------------------------------- compiled glue
+# The interior points' per-frame arithmetic around OpenCV's flow and homography, each
+# step in one call (as NumPy it was ~40 calls on arrays of ~80 points). The products are
+# NumPy's ``@`` in compiled code and the element-wise steps keep NumPy's order, so the
+# numbers are those of the NumPy forms they replace (tests/test_tracker_core.py).
+
+
+@numba.njit(cache=True)
+def map_points(G, uv):
+    """``apply_homography(G, uv)``'s arithmetic, compiled: ``uv`` (N, 2) float64 px mapped
+    by ``G`` (3, 3), (N, 2) float64 px (no checks: the tracker's own arrays)."""
+    h = uv @ np.ascontiguousarray(G[:, :2].T)
+    out = np.empty((len(uv), 2))
+    for i in range(len(uv)):
+        w = h[i, 2] + G[2, 2]
+        out[i, 0] = (h[i, 0] + G[0, 2]) / w
+        out[i, 1] = (h[i, 1] + G[1, 2]) / w
+    return out
+
+
+@numba.njit(cache=True)
+def affine_increment(X, X_prev, centre):
+    """The image map (3, 3) taking the contour of shape vector ``X_prev`` (6,) to that of
+    ``X`` about the template centre ``centre`` (2,) px (``ShapeTracker._affine_increment``,
+    compiled)."""
+    R = affine_of(X) @ inv2(affine_of(X_prev))
+    M = np.eye(3)
+    M[:2, :2] = R
+    c0 = np.empty(2)
+    c0[0], c0[1] = centre[0] + X_prev[0], centre[1] + X_prev[1]
+    moved = R @ c0
+    for k in range(2):
+        M[k, 2] = centre[k] + X[k] - moved[k]
+    return M
+
+
+@numba.njit(cache=True)
+def flow_window(pt_cur, M, margin, width, height):
+    """Where the flow runs: the points ``pt_cur`` (P, 2) px, their guesses through ``M``
+    (3, 3), and the window around both ``margin`` px wide, clipped to the image.
+
+    Returns
+    -------
+    p0, p1 : ndarray, (P, 1, 2), float32, px
+        The points and their guesses in the window's coordinates (OpenCV's layout).
+    bounds : tuple of int
+        ``(x0, y0, x1, y1)``, the window's columns and rows ``[x0, x1) x [y0, y1)``.
+    """
+    guess = map_points(M, pt_cur)
+    lo = np.array([np.inf, np.inf])
+    hi = np.array([-np.inf, -np.inf])
+    for q in (pt_cur, guess):
+        for i in range(len(q)):
+            for k in range(2):
+                lo[k] = min(lo[k], q[i, k])
+                hi[k] = max(hi[k], q[i, k])
+    x0 = int(min(max(np.floor(lo[0] - margin), 0.0), width))
+    y0 = int(min(max(np.floor(lo[1] - margin), 0.0), height))
+    x1 = int(min(max(np.ceil(hi[0] + margin), 0.0), width))
+    y1 = int(min(max(np.ceil(hi[1] + margin), 0.0), height))
+    p0 = np.empty((len(pt_cur), 1, 2), np.float32)
+    p1 = np.empty((len(pt_cur), 1, 2), np.float32)
+    for i in range(len(pt_cur)):
+        p0[i, 0, 0], p0[i, 0, 1] = pt_cur[i, 0] - x0, pt_cur[i, 1] - y0
+        p1[i, 0, 0], p1[i, 0, 1] = guess[i, 0] - x0, guess[i, 1] - y0
+    return p0, p1, (x0, y0, x1, y1)
+
+
+@numba.njit(cache=True)
+def flow_kept(p1, ok, x0, y0, pt_template):
+    """The points the flow kept (``ok`` (P,) bool): their new positions (K, 2) float64 px
+    from ``p1`` (P, 1, 2) float32 in the window at ``(x0, y0)``, and their template
+    points (K, 2) px."""
+    k = 0
+    for i in range(len(ok)):
+        k += ok[i]
+    cur = np.empty((k, 2))
+    tmpl = np.empty((k, 2))
+    j = 0
+    for i in range(len(ok)):
+        if ok[i]:
+            cur[j, 0] = np.float64(p1[i, 0, 0]) + x0
+            cur[j, 1] = np.float64(p1[i, 0, 1]) + y0
+            tmpl[j] = pt_template[i]
+            j += 1
+    return cur, tmpl
+
+
+@numba.njit(cache=True)
+def shape_of(contour, affine_fit_op, centre):
+    """Shape vector (6,) of the least-squares affine fit of the template to ``contour``
+    (M, 2) px through its pseudo-inverse ``affine_fit_op`` (3, M) (``ShapeTracker.
+    _shape_of``, compiled)."""
+    sol = affine_fit_op @ contour  # (3, 2): rows of A^T, then c + t
+    X = np.empty(6)
+    X[0], X[1] = sol[2, 0] - centre[0], sol[2, 1] - centre[1]
+    X[2], X[3] = sol[0, 0] - 1.0, sol[1, 1] - 1.0
+    X[4], X[5] = sol[0, 1], sol[1, 0]
+    return X
+
+
+@numba.njit(cache=True)
+def points_agree(H, pt_template, pt_cur, drop_px):
+    """Which points (P,) bool lie within ``drop_px`` px of where ``H`` (3, 3) puts their
+    template points."""
+    mapped = map_points(H, pt_template)
+    keep = np.empty(len(pt_cur), np.bool_)
+    for i in range(len(pt_cur)):
+        dx, dy = mapped[i, 0] - pt_cur[i, 0], mapped[i, 1] - pt_cur[i, 1]
+        keep[i] = np.sqrt(dx * dx + dy * dy) < drop_px
+    return keep
 
 
 class _ImageMotion:
@@ -98,18 +213,13 @@ class _ImageMotion:
         c = self.cfg
         if len(self.pt_cur) < 8:
             return False
-        guess = apply_homography(self._affine_increment(self.kf.x[:6], x_prev), self.pt_cur)
         h, w = self._g8.shape
-        both = np.vstack([self.pt_cur, guess])
-        x0, y0 = np.clip(np.floor(both.min(axis=0) - c.flow_margin_px), 0, [w, h]).astype(int)
-        x1, y1 = np.clip(np.ceil(both.max(axis=0) + c.flow_margin_px), 0, [w, h]).astype(int)
+        M = affine_increment(self.kf.x[:6], x_prev, self.centre)
+        p0, p1, (x0, y0, x1, y1) = flow_window(self.pt_cur, M, float(c.flow_margin_px), w, h)
         if x1 - x0 < 16 or y1 - y0 < 16:
             return False
         a = self._prev_g8[y0:y1, x0:x1]
         b = self._g8[y0:y1, x0:x1]
-        origin = np.array([x0, y0], np.float64)
-        p0 = (self.pt_cur - origin).astype(np.float32).reshape(-1, 1, 2)
-        p1 = (guess - origin).astype(np.float32).reshape(-1, 1, 2)
         lk = {"winSize": (c.flow_window_px, c.flow_window_px), "maxLevel": c.flow_levels,
               "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT,
                            c.flow_iterations, c.flow_eps_px)}
@@ -120,8 +230,7 @@ class _ImageMotion:
             p0b, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **lk)
             fb = np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1)
             ok &= (st2.ravel() == 1) & (fb < c.point_fb_px)
-        self.pt_cur = (p1.reshape(-1, 2).astype(np.float64) + origin)[ok]
-        self.pt_template = self.pt_template[ok]
+        self.pt_cur, self.pt_template = flow_kept(p1, ok, x0, y0, self.pt_template)
         return len(self.pt_cur) >= 8
 
     def _points_update(self):
@@ -133,19 +242,17 @@ class _ImageMotion:
         H, inl = cv2.findHomography(self.pt_template, self.pt_cur, cv2.USAC_FAST, 2.0)
         if H is None or inl is None or inl.sum() < 8:
             return
-        z = self._shape_of(apply_homography(H, self.template))
+        z = shape_of(map_points(H, self.template), self._affine_fit_op, self.centre)
         c = self.cfg
         var = np.array([c.point_sigma_px ** 2] * 2 + [c.point_deformation_sigma ** 2] * 4)
-        self.kf.x, self.kf.P, _, _ = kalman.update_information(
+        self.kf.x, self.kf.P, _, _ = kalman._update_information(
             self.kf.x, self.kf.P, z, _SHAPE_ROWS, var)
 
     def _prune_and_refill_points(self, gray, H):
         """Drop points that disagree with the matched homography (on an occluder, or
         drifted), and top the set up when it has thinned to ``point_refill_fraction``."""
         if len(self.pt_cur):
-            mapped = apply_homography(H, self.pt_template)
-            err = np.linalg.norm(mapped - self.pt_cur, axis=1)
-            keep = err < self.cfg.point_drop_px
+            keep = points_agree(H, self.pt_template, self.pt_cur, float(self.cfg.point_drop_px))
             # the kept points go on from where the flow put them: moving them onto the
             # homography would let it drift, unpinned, where edges leave it free
             # (occlusion-sweep, mean error: 0.27 px as is, 1.46 px when moved)
