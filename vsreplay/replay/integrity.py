@@ -372,8 +372,12 @@ def _fit(least_squares, ransac, src, dst, ransac_px, need):
     return M
 
 
-def appearance_check(tmpl, gray, H, min_ncc=0.7, min_cells=8, fire_px=4.0):
+def appearance_check(tmpl, gray, H, min_ncc=0.7, min_cells=8, fire_px=4.0, search=None):
     """The appearance test of one frame: ``(H_true, rms_px, found)``.
+
+    ``search(tmpl, gray, H, min_ncc) -> (shift, found, scale)`` finds the cells
+    (default :func:`_shift`, the reference; the tracker passes the compiled
+    :func:`vsreplay.replay.integrity_kernel.shift` with its prepared cells).
 
     ``H_true`` (3, 3) is where the cells put the template (:func:`implied_homography`),
     or None when too few cells were found to say (occluded, out of view, a plain target)
@@ -382,7 +386,7 @@ def appearance_check(tmpl, gray, H, min_ncc=0.7, min_cells=8, fire_px=4.0):
     outline of the one it implies, the smaller of the homography's and the affine map's
     (0 without ``H_true``); ``found`` the number of cells found.
     """
-    shift, found, scale = _shift(tmpl, gray, H, min_ncc)
+    shift, found, scale = (search or _shift)(tmpl, gray, H, min_ncc)
     n = int(found.sum())
     if n < min_cells:
         return None, 0.0, n

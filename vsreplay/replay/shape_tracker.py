@@ -59,6 +59,7 @@ surroundings' motion in :mod:`~vsreplay.replay.shape_motion`.
 """
 
 import dataclasses
+import functools
 import time
 
 import numpy as np
@@ -69,7 +70,16 @@ from vsreplay.geometry.homography import (
     homography_from_points,
 )
 from vsreplay.geometry.polygon import resample_closed
-from vsreplay.replay import bspline, colour, integrity, kalman, match_loop, measure_kernel, robust
+from vsreplay.replay import (
+    bspline,
+    colour,
+    integrity,
+    integrity_kernel,
+    kalman,
+    match_loop,
+    measure_kernel,
+    robust,
+)
 from vsreplay.replay.api import LOST, TRACKING, TrackStep, to_gray
 from vsreplay.replay.edges import EdgeSearch
 from vsreplay.replay.shape_config import ShapeTrackerConfig
@@ -188,10 +198,13 @@ class ShapeTracker(_ImageMotion):
         if self.cfg.points:
             self._detect_points(gray, np.eye(3))
         self._plain = self._is_plain()
-        self._appearance = None
+        self._appearance = self._find_cells = None
         if c.integrity:
             sigma = self._noise_sigma if self._noise_sigma is not None else noise_sigma(gray)
             self._appearance = integrity.appearance_template(gray, self.template, sigma)
+        if self._appearance is not None:  # the cells' search, compiled (its constant part)
+            self._find_cells = functools.partial(
+                integrity_kernel.shift, integrity_kernel.prepare(self._appearance))
         self._nis_window = integrity.NisWindow(c.integrity_nis_window,
                                                2 * c.integrity_nis_window,
                                                c.integrity_nis_alpha)
@@ -334,7 +347,7 @@ class ShapeTracker(_ImageMotion):
         if self._appearance is not None:
             H_true, rms_px, _ = integrity.appearance_check(
                 self._appearance, gray, self.H, c.integrity_min_ncc, c.integrity_min_cells,
-                c.integrity_fire_px)
+                c.integrity_fire_px, self._find_cells)
             if H_true is not None and rms_px > c.integrity_fire_px:
                 if c.integrity_relocate:
                     self._relocate(gray, H_true)
