@@ -275,3 +275,20 @@ def test_the_compiled_homography_helpers_are_numpys():
         uv = rng.uniform(0, 640, (int(rng.integers(1, 300)), 2))
         assert np.max(np.abs(ml.apply_homography(G, uv) - apply_homography(G, uv))) <= 1e-9
         assert _rel(ml.hartley_normalizer(uv), hartley_normalizer(uv)) <= 1e-13
+
+
+@pytest.mark.parametrize("f", [1, 3, 5])
+def test_the_compiled_similarity_completion_is_the_python_one(f):
+    """Random contours, free rows and a weak system: the compiled completion's
+    coefficients equal robust.similarity_completion's within 1e-9 of their size."""
+    rng = np.random.default_rng(f)
+    for _ in range(50):
+        k = int(rng.integers(8, 130))
+        previous = rng.uniform(-1.5, 1.5, (k, 2))
+        moved = previous + rng.normal(0.0, 0.01, (k, 2))
+        free_rows = rng.normal(size=(2 * k, f))
+        B = rng.normal(size=(f, f)) * 1e-3
+        info, gradient = B @ B.T, rng.normal(size=f) * 1e-4
+        want = robust.similarity_completion(moved, previous, free_rows, info, gradient, 0.04)
+        got = ml.similarity_completion(moved, previous, free_rows, info, gradient, 0.04)
+        assert np.max(np.abs(got - want)) <= 1e-9 * max(np.max(np.abs(want)), 1e-12)

@@ -10,8 +10,9 @@ once and :func:`_loop` runs the whole for-loop of ``_match`` (and its set-up: th
 mapped template, the image's Hartley normalisation) in one call, with the same kernels
 (:func:`edges._search`, :func:`colour._edges_match`, :func:`robust.matching_system`,
 ...) called from compiled code. The completion of the free directions after the loop
-(``ShapeTracker._complete_free``) stays in Python: :func:`match` is the drop-in
-equivalent of ``_match`` that runs it on the loop's results.
+(``ShapeTracker._complete_free`` with :func:`robust.similarity_completion`) is
+:func:`_complete`, one more compiled call; :func:`match` is the drop-in equivalent of
+``_match`` that runs both (the Python forms stay the tests' reference).
 
 :func:`constrained_step` is the compiled form of :func:`robust.constrained_step` (the
 same generalised eigen-decomposition; the step vector does not depend on the
@@ -23,7 +24,6 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from vsreplay.geometry import homography as _homography
 from vsreplay.replay import colour, edges, robust
 
 # bound at import: the compiled loop calls these kernels, whatever later rebinds the
@@ -34,6 +34,7 @@ _curve_normals = robust.curve_normals
 _matching_system = robust.matching_system
 _displacement_metric = robust.displacement_metric
 _generalised_eigh = robust.generalised_eigh
+_homography_rows = robust.homography_rows
 
 _EDGE_FLOOR_PX = 0.3  # smallest robust scale of the edge offsets (as _match has it)
 _POINT_FLOOR_PX = 0.5  # ... and of the interior points' distances
@@ -245,6 +246,82 @@ def _loop(gray, H0, template, ps, Ts, Ts_inv, tangent_op, found, reuse,
 # --------------------------------------------------------------------------- Python side
 
 
+@numba.njit(cache=True)
+def _off_similarity(Q, M):
+    """``M`` (2K, F) less its projection on the orthonormal columns of ``Q`` (2K, 4)."""
+    return M - Q @ (np.ascontiguousarray(Q.T) @ M)
+
+
+@numba.njit(cache=True)
+def similarity_completion(moved, previous, free_rows, info, gradient, weight):
+    """:func:`robust.similarity_completion` compiled (``info`` (F, F) and ``gradient``
+    (F,) given; the same minimisation and minimum-norm solution): the coefficients (F,)
+    of the free directions that make the motion of ``previous`` (K, 2) to ``moved``
+    (K, 2) the most similarity-like, against the data's ``info`` and ``gradient``."""
+    k, f = previous.shape[0], free_rows.shape[1]
+    cx, cy = np.mean(previous[:, 0]), np.mean(previous[:, 1])
+    S = np.zeros((2 * k, 4))
+    d0 = np.empty((2 * k, 1))
+    for i in range(k):
+        S[i, 0] = 1.0
+        S[k + i, 1] = 1.0
+        S[i, 2], S[k + i, 2] = previous[i, 0] - cx, previous[i, 1] - cy
+        S[i, 3], S[k + i, 3] = -(previous[i, 1] - cy), previous[i, 0] - cx
+        d0[i, 0], d0[k + i, 0] = moved[i, 0] - previous[i, 0], moved[i, 1] - previous[i, 1]
+    Q, _ = np.linalg.qr(S)
+    norms = np.empty(f)
+    for j in range(f):
+        norms[j] = max(np.sqrt(np.sum(free_rows[:, j] ** 2)), 1e-300)
+    F = _off_similarity(Q, free_rows / norms)
+    Ft = np.ascontiguousarray(F.T)
+    N = (weight / k) * (Ft @ F) + info / np.outer(norms, norms)
+    rhs = -(weight / k) * (Ft @ _off_similarity(Q, d0))[:, 0] + gradient / norms
+    lam, V = np.linalg.eigh(N)
+    coef = np.zeros(f)
+    for j in range(f):
+        if lam[j] > 1e-12 * weight / k:  # directions neither sees: left alone
+            coef += V[:, j] * ((V[:, j] @ rhs) / lam[j])
+    return coef / norms
+
+
+@numba.njit(cache=True)
+def _complete(Hn, free, pts, Td, H_prev, template, ps, Ts, tangent_op, A, b, share,
+              weight):
+    """The completion of the free directions after the loop, compiled
+    (``ShapeTracker._complete_free`` and what ``_match`` does around it): ``Hn`` moved
+    along those of ``free`` (8, F) that change the curve where it is not seen (their
+    share of displacement across the curve above ``share``) so that the motion since
+    ``H_prev`` (3, 3; template px -> image px) is the most similarity-like against the
+    loop's last system ``A`` (8, 8), ``b`` (8,) (prior ``weight``). ``pts`` (M, 2) px
+    the loop's contour; ``Td``, ``Ts`` the normalisations; ``ps`` (M, 2) the normalised
+    template. Returns ``(H (3, 3) px, pts (M, 2) px, completed)``; without a moving
+    direction the loop's homography and contour, and False."""
+    normals = _curve_normals(tangent_op, pts)
+    k = ps.shape[0]
+    ex, ey = np.zeros((k, 2)), np.zeros((k, 2))
+    ex[:, 0] = 1.0
+    ey[:, 1] = 1.0
+    rows = np.vstack((_homography_rows(Hn, ps, ex), _homography_rows(Hn, ps, ey)))
+    across = _homography_rows(Hn, ps, normals) @ free
+    along = rows @ free
+    w, U = _generalised_eigh(np.ascontiguousarray(across.T) @ across,
+                             np.ascontiguousarray(along.T) @ along)
+    moving = np.ascontiguousarray(free @ np.ascontiguousarray(U[:, w > share]))
+    Td_inv = np.linalg.inv(Td)
+    if moving.shape[1] == 0:
+        H = _scaled(Td_inv @ Hn @ Ts)
+        return H, apply_homography(H, template), False
+    movingT = np.ascontiguousarray(moving.T)
+    coef = similarity_completion(apply_homography(Hn, ps), apply_homography(Td @ H_prev, template),
+                                 rows @ moving, movingT @ A @ moving, movingT @ b, weight)
+    out = Hn.copy()
+    step = moving @ coef
+    for i in range(8):
+        out[i // 3, i % 3] += step[i]
+    H = _scaled(Td_inv @ _scaled(out) @ Ts)
+    return H, apply_homography(H, template), True
+
+
 class MatchLoop(NamedTuple):
     """What the matching loop leaves for the rest of ``ShapeTracker._match``.
 
@@ -403,10 +480,10 @@ def match(tracker, gray, H0, edges_px=None, H_prev=None):
         return r.H0, r.it, 0.0, r.pts, r.constrained
     H, pts = r.H0, r.pts
     if r.n_free and H_prev is not None:
-        previous = _homography.apply_homography(r.Td @ H_prev, tracker.template)
-        Hn = tracker._complete_free(r.Hn, r.free[:, :r.n_free], tracker._normals(pts),
-                                    previous, r.A, r.b)
-        H = np.linalg.inv(r.Td) @ Hn @ tracker._Ts
-        H /= H[2, 2]
-        pts = _homography.apply_homography(H, tracker.template)
+        c = tracker.cfg
+        H, pts, tracker._completed = _complete(
+            r.Hn, np.ascontiguousarray(r.free[:, :r.n_free]), pts, r.Td, edges._f64(H_prev),
+            tracker.template, tracker._ps, tracker._Ts, tracker._tangent_op, r.A, r.b,
+            float(c.match_free_normal_share),
+            float((c.measurement_sigma_px / c.match_max_std_px) ** 2))
     return H, r.it, r.inliers, pts, r.constrained
