@@ -458,9 +458,9 @@ def match_loop(tracker, gray, H0, edges_px=None):
 
 def match(tracker, gray, H0, edges_px=None, H_prev=None):
     """Drop-in equivalent of ``tracker._match(gray, H0, edges_px, H_prev)``: the compiled
-    loop (:func:`match_loop`), then the completion of the free directions in Python
-    (``tracker._complete_free``); sets ``tracker._support`` and ``tracker._completed``
-    as ``_match`` does.
+    loop (:func:`match_loop`), then the completion of the free directions, compiled too
+    (:func:`_complete`, ``tracker._complete_free``'s numbers within 1e-9); sets
+    ``tracker._support`` and ``tracker._completed`` as ``_match`` does.
 
     Returns
     -------
