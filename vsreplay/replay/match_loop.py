@@ -268,7 +268,7 @@ def similarity_completion(moved, previous, free_rows, info, gradient, weight):
         S[i, 2], S[k + i, 2] = previous[i, 0] - cx, previous[i, 1] - cy
         S[i, 3], S[k + i, 3] = -(previous[i, 1] - cy), previous[i, 0] - cx
         d0[i, 0], d0[k + i, 0] = moved[i, 0] - previous[i, 0], moved[i, 1] - previous[i, 1]
-    Q, _ = np.linalg.qr(S)
+    Q = np.ascontiguousarray(np.linalg.qr(S)[0])
     norms = np.empty(f)
     for j in range(f):
         norms[j] = max(np.sqrt(np.sum(free_rows[:, j] ** 2)), 1e-300)
@@ -301,7 +301,8 @@ def _complete(Hn, free, pts, Td, H_prev, template, ps, Ts, tangent_op, A, b, sha
     ex, ey = np.zeros((k, 2)), np.zeros((k, 2))
     ex[:, 0] = 1.0
     ey[:, 1] = 1.0
-    rows = np.vstack((_homography_rows(Hn, ps, ex), _homography_rows(Hn, ps, ey)))
+    rows = np.ascontiguousarray(np.vstack((_homography_rows(Hn, ps, ex),
+                                           _homography_rows(Hn, ps, ey))))
     across = _homography_rows(Hn, ps, normals) @ free
     along = rows @ free
     w, U = _generalised_eigh(np.ascontiguousarray(across.T) @ across,
@@ -313,7 +314,8 @@ def _complete(Hn, free, pts, Td, H_prev, template, ps, Ts, tangent_op, A, b, sha
         return H, apply_homography(H, template), False
     movingT = np.ascontiguousarray(moving.T)
     coef = similarity_completion(apply_homography(Hn, ps), apply_homography(Td @ H_prev, template),
-                                 rows @ moving, movingT @ A @ moving, movingT @ b, weight)
+                                 rows @ moving, movingT @ np.ascontiguousarray(A) @ moving,
+                                 movingT @ np.ascontiguousarray(b), weight)
     out = Hn.copy()
     step = moving @ coef
     for i in range(8):
