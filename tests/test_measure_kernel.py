@@ -292,3 +292,27 @@ def test_the_compiled_line_offsets_are_the_edge_search_s():
             want = search.offsets(float(half) + profile_half)
             got = mk.line_offsets(half + profile_half, step, len(taps) // 2)
             np.testing.assert_array_equal(got, want)
+
+
+def test_a_new_start_is_measured_with_its_own_template(datasets):
+    """The kernels' per-start arguments are gathered once per start: after a second init
+    on the first contour shifted by 5 px, the measurement is the Python step's for the
+    new template and the gathered templates are the new one (5 px from the first's)."""
+    from vsreplay.replay import match_loop as ml
+
+    ds = datasets["book-clean"]
+    uv, _ = ds.contours()
+    frames = list(ds.frames())
+    tracker = seed_tracker(ds.fps)
+    gathered = []
+    for start in (uv[0], uv[0] + 5.0):  # px
+        tracker.init(frames[0].image, start)
+        tracker.kf.predict()
+        gray = tracker._gray(frames[1].image)
+        got = mk.measure(tracker, gray, tracker.kf.x[:6].copy())
+        ref = tracker._measure(gray, tracker.kf.x[:6].copy())
+        assert _max_abs(got[0], ref[0]) <= PX and np.array_equal(got[2], ref[2])
+        np.testing.assert_array_equal(ml._fixed(tracker)[0][0], tracker.template)
+        np.testing.assert_array_equal(mk._fixed(tracker)[0][3], tracker.template)
+        gathered.append(mk._fixed(tracker)[0][3].copy())
+    np.testing.assert_allclose(gathered[1] - gathered[0], 5.0, atol=1e-9)  # px

@@ -435,27 +435,47 @@ def match_loop(tracker, gray, H0, edges_px=None):
         ``A`` and ``b``).
     """
     c = tracker.cfg
-    template = tracker.template
-    n = len(template)
-    half, t, taps, polarity, templates, log_ratios, search_knobs, side_w = _search_args(
-        tracker.match_edges, n, c.match_half_length_px, tracker.polarity, tracker.profiles,
-        tracker.log_ratios)
+    n = len(tracker.template)
+    shape, search, knobs = _fixed(tracker)
     use_colour, rgb, ref, depths, colour_knobs = _colour_args(tracker, n)
     use_points = bool(c.points and len(tracker.pt_cur) >= 8)
     reuse = edges_px is not None
     found = edges._f64(edges_px) if reuse else _NO_POINTS
     out = _loop(
-        edges._image(gray), edges._f64(H0), edges._f64(template),
-        edges._f64(tracker._ps), edges._f64(tracker._Ts), edges._f64(tracker._Ts_inv),
-        edges._f64(tracker._tangent_op), found, reuse,
-        t, taps, polarity, templates, log_ratios, half, search_knobs, side_w,
+        edges._image(gray), edges._f64(H0), *shape, found, reuse, *search,
         rgb, ref, depths, colour_knobs, use_colour,
         edges._f64(tracker.pt_template) if use_points else _NO_POINTS,
-        edges._f64(tracker.pt_cur) if use_points else _NO_POINTS, use_points,
-        int(c.match_iterations),
-        (float(c.match_tol_px), float(c.min_valid_fraction), float(c.tukey_c),
-         float(c.point_weight), float(c.measurement_sigma_px), float(c.match_max_std_px)))
+        edges._f64(tracker.pt_cur) if use_points else _NO_POINTS, use_points, *knobs)
     return MatchLoop(*out)
+
+
+def _fixed(tracker):
+    """The loop's arguments that stay from one frame to the next, gathered once per
+    tracker start (the check: the same objects as then): ``(template, ps, Ts, Ts_inv,
+    tangent_op)`` contiguous float64, :func:`_search_args`'s ``(t, taps, polarity,
+    templates, log_ratios, half, search_knobs, side_w)`` and ``(match_iterations,
+    (match_tol_px, min_valid_fraction, tukey_c, point_weight, measurement_sigma_px,
+    match_max_std_px))``."""
+    key = (tracker.cfg, tracker.match_edges, tracker.template, tracker._ps, tracker._Ts,
+           tracker._Ts_inv, tracker._tangent_op, tracker.polarity, tracker.profiles,
+           tracker.log_ratios)
+    cached = tracker.__dict__.get("_match_fixed")
+    if cached is not None and all(a is b for a, b in zip(cached[0], key, strict=True)):
+        return cached[1]
+    c = tracker.cfg
+    f = edges._f64
+    half, t, taps, polarity, templates, log_ratios, search_knobs, side_w = _search_args(
+        tracker.match_edges, len(tracker.template), c.match_half_length_px,
+        tracker.polarity, tracker.profiles, tracker.log_ratios)
+    fixed = ((f(tracker.template), f(tracker._ps), f(tracker._Ts), f(tracker._Ts_inv),
+              f(tracker._tangent_op)),
+             (t, taps, polarity, templates, log_ratios, half, search_knobs, side_w),
+             (int(c.match_iterations),
+              (float(c.match_tol_px), float(c.min_valid_fraction), float(c.tukey_c),
+               float(c.point_weight), float(c.measurement_sigma_px),
+               float(c.match_max_std_px))))
+    tracker._match_fixed = (key, fixed)
+    return fixed
 
 
 def match(tracker, gray, H0, edges_px=None, H_prev=None):

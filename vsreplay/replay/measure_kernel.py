@@ -437,6 +437,25 @@ def _colour_state(tracker):
             colour._f64(tracker._gain), depths, knobs)
 
 
+def _fixed(tracker):
+    """The kernels' arguments that stay from one frame to the next, gathered once per
+    tracker start (the check: the same objects as then): ``(centred, centre,
+    tangent_op, template, J)`` contiguous float64, :func:`_search_state` and
+    :func:`_edge_state`."""
+    key = (tracker.edges, tracker.centred, tracker.centre, tracker._tangent_op,
+           tracker.template, tracker.J, tracker.polarity, tracker.profiles,
+           tracker.log_ratios)
+    cached = tracker.__dict__.get("_measure_fixed")
+    if cached is not None and all(a is b for a, b in zip(cached[0], key, strict=True)):
+        return cached[1]
+    f = edges._f64
+    fixed = ((f(tracker.centred), f(tracker.centre), f(tracker._tangent_op),
+              f(tracker.template), f(tracker.J)),
+             _search_state(tracker.edges), _edge_state(tracker))
+    tracker._measure_fixed = (key, fixed)
+    return fixed
+
+
 def measure(tracker, gray, x_prev):
     """Drop-in equivalent of ``tracker._measure(gray, x_prev)``, in one compiled call.
 
@@ -466,14 +485,15 @@ def measure(tracker, gray, x_prev):
         The found edge points where valid, NaN elsewhere.
     """
     c = tracker.cfg
-    taps, search_knobs, side_w = _search_state(tracker.edges)
+    (centred, centre, tangent_op, template, J), (taps, search_knobs, side_w), edge_state = \
+        _fixed(tracker)
     use_colour, rgb, colour_ref, gain, depths, colour_knobs = _colour_state(tracker)
     z, H, valid, found, gain, updated = _measure_kernel(
         edges._image(gray), edges._f64(tracker.kf.x[:6]), edges._f64(x_prev),
-        *_shape_state(tracker), edges._f64(tracker.template), edges._f64(tracker.J),
+        centred, centre, edges._f64(tracker.residual), tangent_op, template, J,
         edges._f64(tracker.kf.P[:6, :6]), float(c.measurement_sigma_px ** 2),
         (float(c.min_half_length_px), float(c.max_half_length_px)), taps,
-        *_edge_state(tracker), search_knobs, side_w, rgb, colour_ref, gain, depths,
+        *edge_state, search_knobs, side_w, rgb, colour_ref, gain, depths,
         colour_knobs, use_colour, bool(c.colour_adapt), float(c.min_valid_fraction))
     if updated:
         tracker._gain = gain
@@ -504,11 +524,12 @@ def edge_support(tracker, gray, x_prev, *shapes):
     """
     if not shapes:
         raise ValueError("edge_support: expected at least one shape vector")
-    taps, search_knobs, side_w = _search_state(tracker.edges)
+    (centred, centre, tangent_op, _, _), (taps, search_knobs, side_w), edge_state = \
+        _fixed(tracker)
     use_colour, rgb, colour_ref, gain, depths, colour_knobs = _colour_state(tracker)
     counts = _support_kernel(
         edges._image(gray), edges._f64(np.asarray(shapes, dtype=np.float64).reshape(-1, 6)),
-        edges._f64(x_prev), *_shape_state(tracker),
-        float(tracker.cfg.match_half_length_px), taps, *_edge_state(tracker), search_knobs,
+        edges._f64(x_prev), centred, centre, edges._f64(tracker.residual), tangent_op,
+        float(tracker.cfg.match_half_length_px), taps, *edge_state, search_knobs,
         side_w, rgb, colour_ref, gain, depths, colour_knobs, use_colour)
     return [int(k) for k in counts]
