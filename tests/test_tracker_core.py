@@ -296,6 +296,23 @@ def test_flow_window_and_kept_points_by_hand():
     np.testing.assert_array_equal(kept, tmpl[[0, 2]])
 
 
+def test_coarse_window_and_hanning_by_hand():
+    """The phase correlation's neighbourhood: a square template (corners 10..50 px)
+    translated by X_prev = (+5, -3) px, with a 40 px margin, clipped to a 120 x 90 image;
+    the Hanning window is OpenCV's, made once per size."""
+    from vsreplay.replay import shape_motion as sm
+
+    square = np.array([[10.0, 10.0], [50.0, 10.0], [50.0, 50.0], [10.0, 50.0]])
+    centre = square.mean(axis=0)
+    X_prev = np.array([5.0, -3.0, 0.0, 0.0, 0.0, 0.0])
+    bounds = sm.coarse_window(X_prev, square - centre, centre, np.zeros((4, 2)), 40.0, 120, 90)
+    # x: 15 - 40 -> 0, 55 + 40 = 95; y: 7 - 40 -> 0, 47 + 40 = 87
+    assert bounds == (0, 0, 95, 87)
+    win = sm._hanning((37, 21))
+    np.testing.assert_array_equal(win, cv2.createHanningWindow((37, 21), cv2.CV_32F))
+    assert sm._hanning((37, 21)) is win and not win.flags.writeable
+
+
 def test_compiled_line_sampling_equals_scipy(small_book):
     import edge_reference
 

@@ -1,12 +1,14 @@
 """The seed tracker's motion measurements beyond the paper: interior points, phase correlation."""
 
+import functools
+
 import cv2
 import numba
 import numpy as np
 
 from vsreplay.geometry.homography import apply_homography
 from vsreplay.replay import colour, kalman
-from vsreplay.replay.measure_kernel import affine_of, inv2
+from vsreplay.replay.measure_kernel import affine_of, contour, inv2
 
 #: 99.9th percentile of OpenCV's corner response (cornerMinEigenVal, 3x3 block, 3x3
 #: Sobel) on pure Gaussian noise of unit standard deviation (gray levels), measured on
@@ -22,6 +24,15 @@ def noise_sigma(gray):
     sigma, so that edges and texture, which touch few pixels, do not count."""
     r = cv2.filter2D(gray.astype(np.float32), -1, _LAPLACE_3x3)[1:-1, 1:-1]
     return float(1.4826 * np.median(np.abs(r)) / 6.0) if r.size else 0.0
+
+
+@functools.lru_cache(maxsize=16)
+def _hanning(size):
+    """OpenCV's Hanning window (h, w) float32 of ``size`` (w, h), made once per size (the
+    neighbourhood's size changes slowly: a handful recur); read-only."""
+    win = cv2.createHanningWindow(size, cv2.CV_32F)
+    win.flags.writeable = False
+    return win
 
 
 # the points' homography measures the whole current shape vector X_k of the state
@@ -140,6 +151,23 @@ def points_agree(H, pt_template, pt_cur, drop_px):
         dx, dy = mapped[i, 0] - pt_cur[i, 0], mapped[i, 1] - pt_cur[i, 1]
         keep[i] = np.sqrt(dx * dx + dy * dy) < drop_px
     return keep
+
+
+@numba.njit(cache=True)
+def coarse_window(X_prev, centred, centre, residual, margin, width, height):
+    """The neighbourhood the phase correlation compares: the last contour (shape vector
+    ``X_prev`` (6,) with the remainder ``residual`` (M, 2) px) ``margin`` px wider,
+    clipped to the image; ``(x0, y0, x1, y1)`` px, columns and rows ``[x0, x1) x
+    [y0, y1)``."""
+    pts, _ = contour(X_prev, X_prev, centred, centre, residual)
+    lo = np.array([np.inf, np.inf])
+    hi = np.array([-np.inf, -np.inf])
+    for i in range(len(pts)):
+        for k in range(2):
+            lo[k] = min(lo[k], pts[i, k])
+            hi[k] = max(hi[k], pts[i, k])
+    return (int(max(lo[0] - margin, 0.0)), int(max(lo[1] - margin, 0.0)),
+            int(min(hi[0] + margin, width)), int(min(hi[1] + margin, height)))
 
 
 class _ImageMotion:
@@ -274,17 +302,16 @@ class _ImageMotion:
         ``baseline`` normals (default: as many as at the prediction) find an edge at
         the moved contour; returns whether it was applied."""
         c = self.cfg
-        pts, _ = self._contour(x_prev, x_prev)
         h, w = gray.shape
-        x0, y0 = np.maximum(pts.min(axis=0) - c.coarse_margin_px, 0).astype(int)
-        x1, y1 = np.minimum(pts.max(axis=0) + c.coarse_margin_px, [w, h]).astype(int)
+        x0, y0, x1, y1 = coarse_window(np.ascontiguousarray(x_prev, np.float64), self.centred,
+                                       self.centre, self.residual, float(c.coarse_margin_px),
+                                       w, h)
         if x1 - x0 < 32 or y1 - y0 < 32:
             return False
         a, b = (cv2.resize(g[y0:y1, x0:x1].astype(np.float32), None, fx=c.coarse_scale,
                            fy=c.coarse_scale, interpolation=cv2.INTER_AREA)
                 for g in (self._prev_g8, gray))
-        win = cv2.createHanningWindow(a.shape[::-1], cv2.CV_32F)
-        (dx, dy), response = cv2.phaseCorrelate(a, b, win)
+        (dx, dy), response = cv2.phaseCorrelate(a, b, _hanning(a.shape[::-1]))
         if response < c.coarse_min_response:
             return False
         z = x_prev[:2] + np.array([dx, dy]) / c.coarse_scale
