@@ -253,7 +253,7 @@ def test_blocked_filter_sums_each_output_in_tap_order_to_the_bit():
 
 def test_compiled_point_glue_equals_its_numpy_forms():
     """The interior points' compiled arithmetic (shape_motion's map_points,
-    affine_increment, shape_of, points_agree) gives NumPy's numbers to the bit on the
+    affine_increment, shape_of, reset_state, points_agree) gives NumPy's numbers to the bit on the
     tracker's sizes (>= 4 points; NumPy takes another path for one row)."""
     from vsreplay.replay import shape_motion as sm
     from vsreplay.replay.shape_tracker import ShapeTracker
@@ -273,6 +273,13 @@ def test_compiled_point_glue_equals_its_numpy_forms():
                                       tr._affine_increment(X, X0))
         np.testing.assert_array_equal(sm.shape_of(uv + 1.5, tr._affine_fit_op, tr.centre),
                                       tr._shape_of(uv + 1.5))
+        tr.centred = uv - uv.mean(0)
+        tr.kf = kalman.KalmanFilter(np.zeros(12), np.eye(12), np.eye(12), np.eye(12))
+        matched = apply_homography(G, uv)
+        tr._reset_state(matched)
+        X, residual = sm.reset_state(matched, tr._affine_fit_op, tr.centred, tr.centre)
+        np.testing.assert_array_equal(X, tr.kf.x[:6])
+        np.testing.assert_array_equal(residual, tr.residual)
         cur = apply_homography(G, uv) + rng.normal(size=uv.shape) * 3.0
         err = np.linalg.norm(apply_homography(G, uv) - cur, axis=1)
         np.testing.assert_array_equal(sm.points_agree(G, uv, cur, 3.0), err < 3.0)

@@ -142,6 +142,20 @@ def shape_of(contour, affine_fit_op, centre):
 
 
 @numba.njit(cache=True)
+def reset_state(matched, affine_fit_op, centred, centre):
+    """The shape vector (6,) of the affine fit of the template to ``matched`` (M, 2) px and
+    the perspective remainder (M, 2) px it leaves (``ShapeTracker._reset_state``,
+    compiled)."""
+    X = shape_of(matched, affine_fit_op, centre)
+    fitted = centred @ np.ascontiguousarray(affine_of(X).T)
+    residual = np.empty_like(matched)
+    for i in range(len(matched)):
+        for k in range(2):
+            residual[i, k] = matched[i, k] - (fitted[i, k] + centre[k] + X[k])
+    return X, residual
+
+
+@numba.njit(cache=True)
 def points_agree(H, pt_template, pt_cur, drop_px):
     """Which points (P,) bool lie within ``drop_px`` px of where ``H`` (3, 3) puts their
     template points."""

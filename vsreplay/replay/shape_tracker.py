@@ -83,7 +83,14 @@ from vsreplay.replay import (
 from vsreplay.replay.api import LOST, TRACKING, TrackStep, to_gray
 from vsreplay.replay.edges import EdgeSearch
 from vsreplay.replay.shape_config import ShapeTrackerConfig
-from vsreplay.replay.shape_motion import NOISE_MIN_EIG_P999, _ImageMotion, noise_sigma
+from vsreplay.replay.shape_motion import (
+    NOISE_MIN_EIG_P999,
+    _ImageMotion,
+    affine_increment,
+    map_points,
+    noise_sigma,
+    reset_state,
+)
 
 __all__ = ["NOISE_MIN_EIG_P999", "ShapeTracker", "ShapeTrackerConfig", "noise_sigma",
            "seed_tracker"]
@@ -144,7 +151,7 @@ class ShapeTracker(_ImageMotion):
         contour = np.asarray(contour_px, dtype=np.float64)
         if contour.ndim != 2 or contour.shape[1] != 2 or len(contour) < 4:
             raise ValueError(f"contour_px: expected shape (N >= 4, 2), got {contour.shape}")
-        self.contour0 = contour
+        self.contour0 = np.ascontiguousarray(contour)
         scaled = self.base_cfg.for_width(np.shape(image)[1])
         if scaled is not self.cfg:
             self._configure(scaled)
@@ -306,10 +313,11 @@ class ShapeTracker(_ImageMotion):
         iterations, inliers, constrained = 0, 0.0, 0
         if enough:
             H_img, iterations, inliers, matched, constrained = self._match_compiled(
-                gray, self._affine_increment(self.kf.x[:6], x_prev) @ self.H,
+                gray, affine_increment(self.kf.x[:6], x_prev, self.centre) @ self.H,
                 edges if self.cfg.match_reuse_edges else None,
                 self._completion_reference())
-            self._reset_state(matched)
+            self.kf.x[:6], self.residual = reset_state(matched, self._affine_fit_op,
+                                                       self.centred, self.centre)
             self.H = H_img
             if not self._completed and inliers >= self.cfg.min_inlier_fraction:
                 self._H_seen, self._seen_all = H_img, constrained == 8
@@ -329,7 +337,7 @@ class ShapeTracker(_ImageMotion):
         timings["integrity_ms"] = 1e3 * (t5 - t4)
         timings["total_ms"] = 1e3 * (t5 - t0)
         return TrackStep(
-            contour_px=apply_homography(self.H, self.contour0), homography=self.H.copy(),
+            contour_px=map_points(self.H, self.contour0), homography=self.H.copy(),
             status=LOST if self.lost else TRACKING, iterations=iterations,
             constrained=constrained,
             covariance=self.kf.P[:6, :6].copy(), nis=nis, dof=dof, timings_ms=timings,
