@@ -261,7 +261,16 @@ def _normalised(img, mask):
 def _verify(ref, cur, c0, c1, status, to_image, width, height, size, min_ncc):
     """Shifts (K, 2) of the cells and which were found: the flow's status, the NCC at the
     flow's position at least ``min_ncc``, and that position inside the image."""
-    ncc = _cell_ncc(ref, cur, c0, c1, size)
+    return shifts_found(c0, c1, status, _cell_ncc(ref, cur, c0, c1, size), to_image, width,
+                        height, min_ncc)
+
+
+@numba.njit(cache=True)
+def shifts_found(c0, c1, status, ncc, to_image, width, height, min_ncc):
+    """Shifts (K, 2) float64 of the cells from ``c0`` to ``c1`` (K, 2) and which were found
+    (K,) bool: the flow's ``status`` (K,) 1, their NCC ``ncc`` (K,) at least ``min_ncc``,
+    and ``c1`` inside the image (``width`` x ``height`` px) through ``to_image`` (3, 3:
+    reference px -> image px)."""
     k = len(c0)
     shift = np.empty((k, 2))
     found = np.zeros(k, np.bool_)

@@ -31,6 +31,7 @@ import numpy as np
 from vsreplay.replay import integrity
 
 _local_scale = integrity._local_scale  # bound at import (see measure_kernel)
+_shifts_found = integrity.shifts_found
 
 CELL_PX = integrity.CELL_PX
 """Side of the NCC's cell, reference px."""
@@ -615,20 +616,8 @@ def _verify(ref, ref_sums, cur, lut_n, c0, c1, status, to_image, width, height, 
     cells from ``c0`` to ``c1`` (K, 2) float32 and which were found (K,) bool: the
     flow's ``status`` (K,) uint8 1, the NCC (:func:`_cell_ncc`) at least ``min_ncc``,
     and ``c1`` inside the image (``width`` x ``height``) through ``to_image``."""
-    ncc = _cell_ncc(ref, ref_sums, cur, lut_n, c0, c1, CELL_PX)
-    k = len(c0)
-    shift = np.empty((k, 2))
-    found = np.zeros(k, np.bool_)
-    for i in range(k):
-        shift[i, 0] = c1[i, 0] - c0[i, 0]
-        shift[i, 1] = c1[i, 1] - c0[i, 1]
-        x, y = c1[i, 0], c1[i, 1]
-        d = to_image[2, 0] * x + to_image[2, 1] * y + to_image[2, 2]
-        u = (to_image[0, 0] * x + to_image[0, 1] * y + to_image[0, 2]) / d
-        v = (to_image[1, 0] * x + to_image[1, 1] * y + to_image[1, 2]) / d
-        found[i] = status[i] == 1 and ncc[i] >= min_ncc and 0 <= u <= width - 1 \
-            and 0 <= v <= height - 1
-    return shift, found
+    return _shifts_found(c0, c1, status, _cell_ncc(ref, ref_sums, cur, lut_n, c0, c1, CELL_PX),
+                         to_image, width, height, min_ncc)
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from vsreplay.replay import colour, edges, robust
+from vsreplay.replay import colour, edges, measure_kernel, robust
 
 # bound at import: the compiled loop calls these kernels, whatever later rebinds the
 # module attributes (a test's recorder wrapping robust.matching_system, say)
@@ -456,26 +456,28 @@ def _fixed(tracker):
     templates, log_ratios, half, search_knobs, side_w)`` and ``(match_iterations,
     (match_tol_px, min_valid_fraction, tukey_c, point_weight, measurement_sigma_px,
     match_max_std_px))``."""
-    key = (tracker.cfg, tracker.match_edges, tracker.template, tracker._ps, tracker._Ts,
-           tracker._Ts_inv, tracker._tangent_op, tracker.polarity, tracker.profiles,
-           tracker.log_ratios)
-    cached = tracker.__dict__.get("_match_fixed")
-    if cached is not None and all(a is b for a, b in zip(cached[0], key, strict=True)):
-        return cached[1]
+    return measure_kernel.per_start(
+        tracker, "_match_fixed",
+        (tracker.cfg, tracker.match_edges, tracker.template, tracker._ps, tracker._Ts,
+         tracker._Ts_inv, tracker._tangent_op, tracker.polarity, tracker.profiles,
+         tracker.log_ratios),
+        lambda: _gather(tracker))
+
+
+def _gather(tracker):
+    """What :func:`_fixed` keeps (its docstring)."""
     c = tracker.cfg
     f = edges._f64
     half, t, taps, polarity, templates, log_ratios, search_knobs, side_w = _search_args(
         tracker.match_edges, len(tracker.template), c.match_half_length_px,
         tracker.polarity, tracker.profiles, tracker.log_ratios)
-    fixed = ((f(tracker.template), f(tracker._ps), f(tracker._Ts), f(tracker._Ts_inv),
-              f(tracker._tangent_op)),
-             (t, taps, polarity, templates, log_ratios, half, search_knobs, side_w),
-             (int(c.match_iterations),
-              (float(c.match_tol_px), float(c.min_valid_fraction), float(c.tukey_c),
-               float(c.point_weight), float(c.measurement_sigma_px),
-               float(c.match_max_std_px))))
-    tracker._match_fixed = (key, fixed)
-    return fixed
+    return ((f(tracker.template), f(tracker._ps), f(tracker._Ts), f(tracker._Ts_inv),
+             f(tracker._tangent_op)),
+            (t, taps, polarity, templates, log_ratios, half, search_knobs, side_w),
+            (int(c.match_iterations),
+             (float(c.match_tol_px), float(c.min_valid_fraction), float(c.tukey_c),
+              float(c.point_weight), float(c.measurement_sigma_px),
+              float(c.match_max_std_px))))
 
 
 def match(tracker, gray, H0, edges_px=None, H_prev=None):

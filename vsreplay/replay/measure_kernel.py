@@ -442,18 +442,28 @@ def _fixed(tracker):
     tracker start (the check: the same objects as then): ``(centred, centre,
     tangent_op, template, J)`` contiguous float64, :func:`_search_state` and
     :func:`_edge_state`."""
-    key = (tracker.edges, tracker.centred, tracker.centre, tracker._tangent_op,
-           tracker.template, tracker.J, tracker.polarity, tracker.profiles,
-           tracker.log_ratios)
-    cached = tracker.__dict__.get("_measure_fixed")
-    if cached is not None and all(a is b for a, b in zip(cached[0], key, strict=True)):
-        return cached[1]
     f = edges._f64
-    fixed = ((f(tracker.centred), f(tracker.centre), f(tracker._tangent_op),
-              f(tracker.template), f(tracker.J)),
-             _search_state(tracker.edges), _edge_state(tracker))
-    tracker._measure_fixed = (key, fixed)
-    return fixed
+    return per_start(
+        tracker, "_measure_fixed",
+        (tracker.edges, tracker.centred, tracker.centre, tracker._tangent_op, tracker.template,
+         tracker.J, tracker.polarity, tracker.profiles, tracker.log_ratios),
+        lambda: ((f(tracker.centred), f(tracker.centre), f(tracker._tangent_op),
+                  f(tracker.template), f(tracker.J)),
+                 _search_state(tracker.edges), _edge_state(tracker)))
+
+
+def per_start(tracker, name, sources, build):
+    """``build()``, kept on ``tracker`` as ``name`` while ``sources`` (a tuple of the
+    tracker's objects it reads) are the same objects: the compiled stages' arguments that
+    change only when the tracker starts again, gathered once per start. The sources are
+    kept with it, so that their ids stay theirs."""
+    ids = tuple(map(id, sources))
+    cached = tracker.__dict__.get(name)
+    if cached is not None and cached[0] == ids:
+        return cached[2]
+    value = build()
+    tracker.__dict__[name] = (ids, sources, value)
+    return value
 
 
 def measure(tracker, gray, x_prev):
