@@ -117,10 +117,10 @@ def test_a_disc_measures_and_counts_edge_support_like_python(datasets, monkeypat
     assert len(measured) >= FRAMES - 1
     assert tracker._colour_active()
     assert len(supported) >= FRAMES // 2  # _coarse_update asked most frames
-    assert all(n == len(counts) == 2 for n, counts in supported)  # moved and predicted
-    counts = np.array([counts for _, counts in supported])
-    assert counts.min() < counts.max() <= len(tracker.template)
-    assert np.any(counts[:, 0] != counts[:, 1])  # the two contours' supports differed
+    # the neighbourhood's motion put an edge on every normal each time, so the
+    # prediction's support (which could not beat it) was never searched
+    assert all(n == len(counts) == 1 for n, counts in supported)
+    assert all(counts[0] == len(tracker.template) for _, counts in supported)
 
 
 def test_a_prediction_far_off_leaves_the_gains_like_python(datasets, monkeypatch):

@@ -250,6 +250,41 @@ def test_blocked_filter_sums_each_output_in_tap_order_to_the_bit():
                     want += tq * prof[min(max(j + q - pad, 0), m - 1)]
             assert out[j] == want, (trial, j)
 
+def test_lines_inside_the_image_sample_like_the_clamped_bilinear_to_the_bit():
+    """The search's fast path for a line whose samples are all a pixel inside the image
+    gives ``_bilinear``'s numbers exactly and marks them inside; a line reaching the
+    border (or NaN) is left to the clamped path: nothing written, False."""
+    from vsreplay.replay.edges import _bilinear, _sample_inside
+
+    rng = np.random.default_rng(12)
+    gray = rng.integers(0, 256, (37, 53)).astype(np.uint8)
+    t = np.arange(-20, 21) * 0.5  # px
+    taken = 0
+    for trial in range(600):
+        point = rng.uniform([-3.0, -3.0], [56.0, 40.0])
+        a = rng.uniform(0, 2 * np.pi)
+        normal = np.array([np.cos(a), np.sin(a)])
+        if trial % 50 == 0:
+            point[trial % 2] = np.nan
+        first = int(rng.integers(0, len(t)))
+        last = int(rng.integers(first, len(t)))
+        prof = np.full(len(t), -1.0)
+        inside = np.zeros(len(t), np.bool_)
+        xs, ys = point[0] + t * normal[0], point[1] + t * normal[1]
+        all_in = bool(np.all((xs[first:last + 1] >= 1) & (xs[first:last + 1] <= 51)
+                             & (ys[first:last + 1] >= 1) & (ys[first:last + 1] <= 35)))
+        assert _sample_inside(gray, point, normal, t, first, last, prof, inside) == all_in
+        if not all_in:
+            assert np.all(prof == -1.0) and not inside.any()
+            continue
+        taken += 1
+        want = [_bilinear(gray, x, y) for x, y in zip(xs, ys, strict=True)][first:last + 1]
+        assert list(prof[first:last + 1]) == want  # exact, not a tolerance
+        assert inside[first:last + 1].all() and not inside[:first].any()
+        assert np.all(prof[:first] == -1.0) and np.all(prof[last + 1:] == -1.0)
+    assert 100 < taken < 550  # both paths were exercised
+
+
 
 def test_compiled_point_glue_equals_its_numpy_forms():
     """The interior points' compiled arithmetic (shape_motion's map_points,

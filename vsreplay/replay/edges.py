@@ -255,6 +255,33 @@ def _centroid(p, t, j, step, sigma, iterations):
 
 
 @numba.njit(cache=True)
+def _sample_inside(gray, point, normal, t, first, last, prof, inside):
+    """:func:`_bilinear` of ``gray`` at ``point + t[j] normal`` into ``prof[j]`` and
+    ``inside[j] = True`` for ``j`` in ``[first, last]``, when both ends of that part of
+    the line are at least a pixel inside the image (so is every sample between: the
+    rounded positions are monotonic in ``t``); there ``_bilinear``'s clamps change
+    nothing, and the same arithmetic gives the same numbers. False (nothing written)
+    otherwise, or where a coordinate is NaN."""
+    h, w = gray.shape
+    for j in (first, last):
+        x = point[0] + t[j] * normal[0]
+        y = point[1] + t[j] * normal[1]
+        if not ((x >= 1.0) and (x <= w - 2.0) and (y >= 1.0) and (y <= h - 2.0)):
+            return False
+    for j in range(first, last + 1):
+        x = point[0] + t[j] * normal[0]
+        y = point[1] + t[j] * normal[1]
+        x0, y0 = int(x), int(y)
+        fx, fy = x - x0, y - y0
+        top = np.float64(gray[y0, x0]) * (1.0 - fx) + np.float64(gray[y0, x0 + 1]) * fx
+        bottom = (np.float64(gray[y0 + 1, x0]) * (1.0 - fx)
+                  + np.float64(gray[y0 + 1, x0 + 1]) * fx)
+        prof[j] = top * (1.0 - fy) + bottom * fy
+        inside[j] = True
+    return True
+
+
+@numba.njit(cache=True)
 def _search(gray, points, normals, half, t, taps, polarity, sigma_prior, templates,
             log_ratios, threshold, ratio_sigma, side_w, step, sigma):
     """The whole search (see :meth:`EdgeSearch.search`); empty optional arrays mean "not
@@ -280,11 +307,13 @@ def _search(gray, points, normals, half, t, taps, polarity, sigma_prior, templat
             lo += 1
         while hi > lo and t[hi] > half[i] + reach * step:
             hi -= 1
-        for j in range(max(lo - extra, 0), min(hi + extra, m - 1) + 1):
-            x = points[i, 0] + t[j] * normals[i, 0]
-            y = points[i, 1] + t[j] * normals[i, 1]
-            prof[j] = _bilinear(gray, x, y)
-            inside[j] = (x >= 1.0) and (x <= w - 2.0) and (y >= 1.0) and (y <= h - 2.0)
+        first, last = max(lo - extra, 0), min(hi + extra, m - 1)
+        if not _sample_inside(gray, points[i], normals[i], t, first, last, prof, inside):
+            for j in range(first, last + 1):
+                x = points[i, 0] + t[j] * normals[i, 0]
+                y = points[i, 1] + t[j] * normals[i, 1]
+                prof[j] = _bilinear(gray, x, y)
+                inside[j] = (x >= 1.0) and (x <= w - 2.0) and (y >= 1.0) and (y <= h - 2.0)
         _filter_row(prof, taps, g, lo, hi)
         for j in range(lo, hi + 1):
             g[j] = g[j] * polarity[i] if len(polarity) else abs(g[j])

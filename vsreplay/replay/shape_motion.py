@@ -336,12 +336,12 @@ class _ImageMotion:
         moved[:2] = z
         check_px = c.coarse_check_px if check_px is None else check_px
         if np.max(np.abs(z - self.kf.x[:2])) > check_px:
-            if baseline is None:
-                at_moved, baseline = self._edge_support_compiled(gray, x_prev, moved,
-                                                                     self.kf.x[:6])
-            else:
-                (at_moved,) = self._edge_support_compiled(gray, x_prev, moved)
-            if at_moved < baseline:
+            (at_moved,) = self._edge_support_compiled(gray, x_prev, moved)
+            # a moved contour with an edge on every normal wins whatever the prediction
+            # has: its search is needed only below that (most frames of a moving disc)
+            if baseline is None and at_moved < len(self.centred):
+                (baseline,) = self._edge_support_compiled(gray, x_prev, self.kf.x[:6])
+            if baseline is not None and at_moved < baseline:
                 return False
         H = np.zeros((2, 12))
         H[0, 0] = H[1, 1] = 1.0
