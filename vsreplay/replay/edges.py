@@ -258,8 +258,9 @@ def _centroid(p, t, j, step, sigma, iterations):
 def _sample_inside(gray, point, normal, t, first, last, prof, inside):
     """:func:`_bilinear` of ``gray`` at ``point + t[j] normal`` into ``prof[j]`` and
     ``inside[j] = True`` for ``j`` in ``[first, last]``, when both ends of that part of
-    the line are at least a pixel inside the image (so is every sample between: the
-    rounded positions are monotonic in ``t``); there ``_bilinear``'s clamps change
+    the line are at least a pixel inside the image (so is every sample between: ``t``
+    (T,) px is monotonic, the search's ``arange * step``, and so are the rounded
+    positions); there ``_bilinear``'s clamps change
     nothing, and the same arithmetic gives the same numbers. False (nothing written)
     otherwise, or where a coordinate is NaN."""
     h, w = gray.shape
