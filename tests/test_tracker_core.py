@@ -250,6 +250,7 @@ def test_blocked_filter_sums_each_output_in_tap_order_to_the_bit():
                     want += tq * prof[min(max(j + q - pad, 0), m - 1)]
             assert out[j] == want, (trial, j)
 
+
 def test_lines_inside_the_image_sample_like_the_clamped_bilinear_to_the_bit():
     """The search's fast path for a line whose samples are all a pixel inside the image
     gives ``_bilinear``'s numbers exactly and marks them inside; a line reaching the
@@ -283,7 +284,6 @@ def test_lines_inside_the_image_sample_like_the_clamped_bilinear_to_the_bit():
         assert inside[first:last + 1].all() and not inside[:first].any()
         assert np.all(prof[:first] == -1.0) and np.all(prof[last + 1:] == -1.0)
     assert 100 < taken < 550  # both paths were exercised
-
 
 
 def test_compiled_point_glue_equals_its_numpy_forms():

@@ -260,9 +260,9 @@ def _sample_inside(gray, point, normal, t, first, last, prof, inside):
     ``inside[j] = True`` for ``j`` in ``[first, last]``, when both ends of that part of
     the line are at least a pixel inside the image (so is every sample between: ``t``
     (T,) px is monotonic, the search's ``arange * step``, and so are the rounded
-    positions); there ``_bilinear``'s clamps change
-    nothing, and the same arithmetic gives the same numbers. False (nothing written)
-    otherwise, or where a coordinate is NaN."""
+    positions); there ``_bilinear``'s clamps change nothing, and the same arithmetic
+    gives the same numbers. False (nothing written) otherwise, or where a coordinate is
+    NaN."""
     h, w = gray.shape
     for j in (first, last):
         x = point[0] + t[j] * normal[0]
